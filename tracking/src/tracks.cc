@@ -1,0 +1,722 @@
+// Detection over a take, tracks2d.csv, triangulation, markers3d.csv and markers.trc.
+#include "muybridge/tracking/tracks.h"
+
+// TinySolver reads its cost_ member before the first evaluation succeeds only when that
+// evaluation fails; GCC warns about it inside the header.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include <ceres/tiny_solver.h>
+#include <ceres/tiny_solver_autodiff_function.h>
+#pragma GCC diagnostic pop
+
+#include <Eigen/SVD>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <map>
+#include <sstream>
+#include <thread>
+#include <tuple>
+#include <utility>
+
+#include "muybridge/capture/io.h"
+#include "muybridge/capture/take.h"
+
+namespace muybridge::tracking {
+namespace fs = std::filesystem;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+bool Fail(std::string* error, const std::string& message) {
+  if (error != nullptr) *error = message;
+  return false;
+}
+
+int ParseInt(const std::string& s, const fs::path& file) {
+  try {
+    size_t used = 0;
+    const int v = std::stoi(s, &used);
+    if (used == s.size()) return v;
+  } catch (const std::exception&) {
+  }
+  throw Error(file, "'" + s + "' is not an integer");
+}
+
+// Workers for `jobs` independent items: at most the machine's cores, at least one.
+int WorkerCount(long jobs, long min_jobs_per_worker) {
+  const long cores = std::max(1u, std::thread::hardware_concurrency());
+  return static_cast<int>(std::max(1L, std::min(cores, jobs / std::max(1L, min_jobs_per_worker))));
+}
+
+bool ObservationLess(const Observation2d& a, const Observation2d& b) {
+  return std::tie(a.frame, a.camera, a.tag, a.corner) <
+         std::tie(b.frame, b.camera, b.tag, b.corner);
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------
+// tracks2d.csv
+
+void WriteTracks2dCsv(const fs::path& path, const std::vector<Observation2d>& obs) {
+  std::vector<const Observation2d*> rows(obs.size());
+  for (size_t i = 0; i < obs.size(); ++i) rows[i] = &obs[i];
+  std::stable_sort(rows.begin(), rows.end(), [](const Observation2d* a, const Observation2d* b) {
+    return ObservationLess(*a, *b);
+  });
+  std::string out = "frame,camera,tag,corner,u,v,source,margin\n";
+  out.reserve(out.size() + rows.size() * 64);
+  for (const Observation2d* o : rows) {
+    out += std::to_string(o->frame) + ',' + o->camera + ',' + std::to_string(o->tag) + ',' +
+           std::to_string(o->corner) + ',' + FormatDouble(o->u, 10) + ',' + FormatDouble(o->v, 10) +
+           ',' + o->source + ',' + FormatDouble(o->margin, 7) + '\n';
+  }
+  WriteFileAtomic(path, out);
+}
+
+std::vector<Observation2d> ReadTracks2dCsv(const fs::path& path) {
+  const CsvTable table = ReadCsvFile(path);
+  const int c_frame = table.Column("frame", path), c_camera = table.Column("camera", path),
+            c_tag = table.Column("tag", path), c_corner = table.Column("corner", path),
+            c_u = table.Column("u", path), c_v = table.Column("v", path),
+            c_source = table.Column("source", path), c_margin = table.Column("margin", path);
+  std::vector<Observation2d> obs;
+  obs.reserve(table.rows.size());
+  for (size_t r = 0; r < table.rows.size(); ++r) {
+    const auto& row = table.rows[r];
+    Observation2d o;
+    o.frame = ParseInt(row[c_frame], path);
+    o.camera = row[c_camera];
+    o.tag = ParseInt(row[c_tag], path);
+    o.corner = ParseInt(row[c_corner], path);
+    o.u = ParseDouble(row[c_u], path);
+    o.v = ParseDouble(row[c_v], path);
+    o.source = row[c_source];
+    o.margin = ParseDouble(row[c_margin], path);
+    const std::string where = "row " + std::to_string(r + 2) + ": ";
+    if (o.corner < -1 || o.corner > 3) throw Error(path, where + "corner must be -1..3");
+    if (o.source != "detected" && o.source != "tracked") {
+      throw Error(path, where + "source must be 'detected' or 'tracked', not '" + o.source + "'");
+    }
+    if (o.camera.empty()) throw Error(path, where + "empty camera name");
+    obs.push_back(std::move(o));
+  }
+  return obs;
+}
+
+// ---------------------------------------------------------------------------------------
+// TrackTake
+
+bool TrackOptions::IsValid(std::string* error) const {
+  std::string detector_error;
+  if (!detector.IsValid(&detector_error)) return Fail(error, "detector: " + detector_error);
+  if (threads < 1) return Fail(error, "threads must be >= 1");
+  return true;
+}
+
+namespace {
+
+struct CameraTrack {
+  std::vector<Observation2d> obs;
+  int frames = 0;
+  long detections = 0;
+  long rejected = 0;
+  double decode_s = 0;
+  double detect_s = 0;
+  std::exception_ptr error;
+};
+
+void TrackCamera(const fs::path& video_dir, const std::string& camera, const TrackOptions& options,
+                 const AprilTagDetector& detector, const std::atomic<bool>& stop,
+                 CameraTrack* out) {
+  FrameSource source(video_dir, camera);
+  cv::Mat grey;
+  std::map<int, TagDetection> best;  // by id: one detection per tag and frame
+  for (int frame = 0;; ++frame) {
+    if (stop) return;
+    const auto t0 = Clock::now();
+    const bool more = source.Next(&grey);
+    const auto t1 = Clock::now();
+    out->decode_s += Seconds(t0, t1);
+    if (!more) break;
+    const std::vector<TagDetection> found = detector.Detect(grey);
+    out->detect_s += Seconds(t1, Clock::now());
+    out->frames = frame + 1;
+    // A tag id found twice in one image (a false positive, or a duplicate marker): keep
+    // the detection with the larger decision margin.
+    best.clear();
+    for (const TagDetection& d : found) {
+      if (!options.accept_ids.empty() && options.accept_ids.count(d.id) == 0) {
+        ++out->rejected;
+        continue;
+      }
+      auto it = best.find(d.id);
+      if (it == best.end() || d.decision_margin > it->second.decision_margin) best[d.id] = d;
+    }
+    for (const auto& [id, d] : best) {
+      ++out->detections;
+      for (int k = -1; k < 4; ++k) {
+        const cv::Point2d& p = k < 0 ? d.center : d.corners[k];
+        Observation2d o;
+        o.frame = frame;
+        o.camera = camera;
+        o.tag = id;
+        o.corner = k;
+        o.u = p.x;
+        o.v = p.y;
+        o.source = "detected";
+        o.margin = d.decision_margin;
+        out->obs.push_back(std::move(o));
+      }
+    }
+  }
+}
+
+}  // namespace
+
+std::vector<Observation2d> TrackTake(const fs::path& video_dir,
+                                     const std::vector<std::string>& cameras,
+                                     const TrackOptions& options, TrackSummary* summary) {
+  std::string error;
+  if (!options.IsValid(&error)) throw Error(video_dir, "tracking options: " + error);
+  const auto start = Clock::now();
+  const int n = static_cast<int>(cameras.size());
+  std::vector<CameraTrack> tracks(n);
+  std::atomic<int> next{0};
+  std::atomic<bool> stop{false};
+
+  // Each worker owns one detector (never shared between threads) and pulls cameras.
+  auto worker = [&]() {
+    std::unique_ptr<AprilTagDetector> detector;
+    for (int i = next++; i < n && !stop; i = next++) {
+      try {
+        if (!detector) detector = std::make_unique<AprilTagDetector>(options.detector);
+        TrackCamera(video_dir, cameras[i], options, *detector, stop, &tracks[i]);
+      } catch (const Error&) {
+        tracks[i].error = std::current_exception();
+        stop = true;
+      } catch (const std::exception& e) {
+        // OpenCV or the standard library: name the camera's file all the same.
+        fs::path file = FindFrameSource(video_dir, cameras[i]);
+        if (file.empty()) file = video_dir / cameras[i];
+        tracks[i].error = std::make_exception_ptr(Error(file, e.what()));
+        stop = true;
+      } catch (...) {
+        tracks[i].error = std::make_exception_ptr(
+            Error(video_dir / cameras[i], "unknown failure while tracking"));
+        stop = true;
+      }
+    }
+  };
+  const int workers = std::max(1, std::min(options.threads, n));
+  std::vector<std::thread> pool;
+  for (int w = 1; w < workers; ++w) pool.emplace_back(worker);
+  worker();
+  for (std::thread& t : pool) t.join();
+  for (const CameraTrack& t : tracks) {
+    if (t.error) std::rethrow_exception(t.error);
+  }
+
+  TrackSummary s;
+  s.cameras = n;
+  size_t total = 0;
+  for (const CameraTrack& t : tracks) total += t.obs.size();
+  std::vector<Observation2d> obs;
+  obs.reserve(total);
+  for (CameraTrack& t : tracks) {
+    s.frames = std::max(s.frames, t.frames);
+    s.detections += t.detections;
+    s.rejected += t.rejected;
+    s.timing.decode_s += t.decode_s;
+    s.timing.detect_s += t.detect_s;
+    std::move(t.obs.begin(), t.obs.end(), std::back_inserter(obs));
+  }
+  std::stable_sort(obs.begin(), obs.end(), ObservationLess);
+  s.timing.wall_s = Seconds(start, Clock::now());
+  if (summary != nullptr) *summary = s;
+  return obs;
+}
+
+// ---------------------------------------------------------------------------------------
+// Triangulation
+
+bool TriangulationOptions::IsValid(std::string* error) const {
+  if (min_cameras < 2) return Fail(error, "min_cameras must be >= 2");
+  if (!(outlier_px > 0)) return Fail(error, "outlier_px must be > 0");
+  if (!(outlier_factor >= 1)) return Fail(error, "outlier_factor must be >= 1");
+  if (!(max_reproj_px > 0)) return Fail(error, "max_reproj_px must be > 0");
+  return true;
+}
+
+namespace {
+
+// One view of a corner sample: the camera, the observed pixel and its undistorted
+// normalized coordinates.
+struct View {
+  int camera = 0;
+  Eigen::Vector2d px;
+  Eigen::Vector2d xn;
+};
+
+// Pixel reprojection residuals of one world point over a set of views (for TinySolver).
+struct ReprojectionResiduals {
+  const std::vector<Camera>* cameras = nullptr;
+  const std::vector<View>* views = nullptr;
+  const std::vector<int>* active = nullptr;  // indices into views
+
+  int NumResiduals() const { return 2 * static_cast<int>(active->size()); }
+
+  template <typename T>
+  bool operator()(const T* x, T* residuals) const {
+    const Eigen::Matrix<T, 3, 1> x_in_world(x[0], x[1], x[2]);
+    for (size_t i = 0; i < active->size(); ++i) {
+      const View& view = (*views)[(*active)[i]];
+      Eigen::Matrix<T, 2, 1> px;
+      if (!ProjectWorldPoint((*cameras)[view.camera], x_in_world, &px)) return false;
+      residuals[2 * i] = px.x() - view.px.x();
+      residuals[2 * i + 1] = px.y() - view.px.y();
+    }
+    return true;
+  }
+};
+
+// N-view linear triangulation (DLT) on normalized coordinates: the right singular vector
+// of the 2N×4 system. False for a point at infinity.
+bool TriangulateDlt(const std::vector<Camera>& cameras, const std::vector<View>& views,
+                    const std::vector<int>& active, Eigen::Vector3d* x) {
+  Eigen::Matrix<double, Eigen::Dynamic, 4> A(2 * active.size(), 4);
+  for (size_t i = 0; i < active.size(); ++i) {
+    const View& v = views[active[i]];
+    const Camera& cam = cameras[v.camera];
+    Eigen::Matrix<double, 3, 4> P;
+    P << cam.R, cam.t;
+    A.row(2 * i) = v.xn.x() * P.row(2) - P.row(0);
+    A.row(2 * i + 1) = v.xn.y() * P.row(2) - P.row(1);
+  }
+  Eigen::JacobiSVD<Eigen::Matrix<double, Eigen::Dynamic, 4>> svd(A, Eigen::ComputeFullV);
+  const Eigen::Vector4d h = svd.matrixV().col(3);
+  if (std::abs(h(3)) < 1e-12 * h.head<3>().norm()) return false;
+  *x = h.head<3>() / h(3);
+  return x->allFinite();
+}
+
+// Pixel error of each active view; false when the point is behind one of the cameras.
+bool ViewErrors(const std::vector<Camera>& cameras, const std::vector<View>& views,
+                const std::vector<int>& active, const Eigen::Vector3d& x,
+                std::vector<double>* errors) {
+  errors->resize(active.size());
+  for (size_t i = 0; i < active.size(); ++i) {
+    const View& v = views[active[i]];
+    Eigen::Vector2d px;
+    if (!ProjectWorldPoint(cameras[v.camera], x, &px)) return false;
+    (*errors)[i] = (px - v.px).norm();
+  }
+  return true;
+}
+
+struct PointResult {
+  bool ok = false;  // kept
+  Eigen::Vector3d x = Eigen::Vector3d::Zero();
+  int ncams = 0;
+  double rms = 0;
+  double sum_sq = 0;
+  int outliers = 0;
+};
+
+// DLT, then Levenberg-Marquardt on pixel reprojection error over the `active` views.
+// False when the point is at infinity or behind one of the cameras.
+bool SolveViews(const std::vector<Camera>& cameras, const std::vector<View>& views,
+                const std::vector<int>& active, Eigen::Vector3d* x, std::vector<double>* errors) {
+  if (!TriangulateDlt(cameras, views, active, x)) return false;
+  if (!ViewErrors(cameras, views, active, *x, errors)) return false;
+  ReprojectionResiduals residuals{&cameras, &views, &active};
+  using Function = ceres::TinySolverAutoDiffFunction<ReprojectionResiduals, Eigen::Dynamic, 3>;
+  Function function(residuals);
+  ceres::TinySolver<Function> solver;
+  solver.options.max_num_iterations = 20;
+  solver.options.parameter_tolerance = 1e-10;
+  Eigen::Vector3d refined = *x;
+  solver.Solve(function, &refined);
+  std::vector<double> refined_errors;
+  if (refined.allFinite() && ViewErrors(cameras, views, active, refined, &refined_errors)) {
+    *x = refined;
+    *errors = std::move(refined_errors);
+  }
+  return true;
+}
+
+// The views (sorted indices) that agree within `tolerance_px` with the linear point of
+// the pair of views that most views agree with (ties: the smaller squared error).
+std::vector<int> LargestConsensus(const std::vector<Camera>& cameras,
+                                  const std::vector<View>& views, double tolerance_px) {
+  std::vector<int> best, inliers, pair(2);
+  double best_sum_sq = std::numeric_limits<double>::infinity();
+  const int n = static_cast<int>(views.size());
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) {
+      pair[0] = i;
+      pair[1] = j;
+      Eigen::Vector3d x;
+      if (!TriangulateDlt(cameras, views, pair, &x)) continue;
+      inliers.clear();
+      double sum_sq = 0;
+      for (int k = 0; k < n; ++k) {
+        Eigen::Vector2d px;
+        if (!ProjectWorldPoint(cameras[views[k].camera], x, &px)) continue;
+        const double e2 = (px - views[k].px).squaredNorm();
+        if (e2 <= tolerance_px * tolerance_px) {
+          inliers.push_back(k);
+          sum_sq += e2;
+        }
+      }
+      if (inliers.size() > best.size() || (inliers.size() == best.size() && sum_sq < best_sum_sq)) {
+        best = inliers;
+        best_sum_sq = sum_sq;
+      }
+    }
+  }
+  return best;
+}
+
+double Median(std::vector<double> v) {
+  const size_t mid = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + mid, v.end());
+  double median = v[mid];
+  if (v.size() % 2 == 0) median = 0.5 * (median + *std::max_element(v.begin(), v.begin() + mid));
+  return median;
+}
+
+double SumSquares(const std::vector<double>& v) {
+  double s = 0;
+  for (double e : v) s += e * e;
+  return s;
+}
+
+// Triangulates one corner sample. While a view's error exceeds outlier_px and more than
+// min_cameras views remain, the view whose removal leaves the best fit (each left out in
+// turn, the point solved from the others) is set aside. Then every view set aside whose
+// error against the point solved without it is at most max(outlier_px, outlier_factor ·
+// median of the kept views' errors) is taken back, and the point solved again. Judging a
+// view against a point it did not pull on matters: with few cameras a gross outlier
+// drags the joint solution until its own residual looks ordinary, and two outliers
+// inflate the median of a joint solution.
+PointResult SolvePoint(const std::vector<Camera>& cameras, const std::vector<View>& views,
+                       const TriangulationOptions& options) {
+  PointResult r;
+  std::vector<int> active(views.size());
+  for (size_t i = 0; i < views.size(); ++i) active[i] = static_cast<int>(i);
+  Eigen::Vector3d x;
+  std::vector<double> errors;
+  // `solved`: x and errors hold a solution of the active views (none when the point came
+  // out at infinity or behind a camera; then a view is set aside all the same).
+  bool solved = SolveViews(cameras, views, active, &x, &errors);
+  std::vector<int> set_aside, rest;
+  if (static_cast<int>(active.size()) > options.min_cameras &&
+      (!solved || *std::max_element(errors.begin(), errors.end()) > options.outlier_px)) {
+    // Start from the largest consensus: the views within outlier_px of the point that some
+    // pair of views gives (several outliers can outvote a joint solution otherwise).
+    std::vector<int> consensus = LargestConsensus(cameras, views, options.outlier_px);
+    if (static_cast<int>(consensus.size()) >= options.min_cameras &&
+        consensus.size() < active.size()) {
+      Eigen::Vector3d y;
+      std::vector<double> e;
+      if (SolveViews(cameras, views, consensus, &y, &e)) {
+        for (int v : active) {
+          if (!std::binary_search(consensus.begin(), consensus.end(), v)) set_aside.push_back(v);
+        }
+        active = consensus;
+        x = y;
+        errors = std::move(e);
+        solved = true;
+      }
+    }
+  }
+  while (static_cast<int>(active.size()) > options.min_cameras &&
+         (!solved || *std::max_element(errors.begin(), errors.end()) > options.outlier_px)) {
+    int best = -1;
+    double best_sum_sq = std::numeric_limits<double>::infinity();
+    Eigen::Vector3d best_x;
+    std::vector<double> best_errors;
+    for (size_t leave = 0; leave < active.size(); ++leave) {
+      rest = active;
+      rest.erase(rest.begin() + leave);
+      Eigen::Vector3d y;
+      std::vector<double> e;
+      if (!SolveViews(cameras, views, rest, &y, &e)) continue;
+      const double sum_sq = SumSquares(e);
+      if (sum_sq < best_sum_sq) {
+        best_sum_sq = sum_sq;
+        best = static_cast<int>(leave);
+        best_x = y;
+        best_errors = std::move(e);
+      }
+    }
+    if (best < 0) break;
+    set_aside.push_back(active[best]);
+    active.erase(active.begin() + best);
+    x = best_x;
+    errors = std::move(best_errors);
+    solved = true;
+  }
+  if (!solved) return r;
+  if (!set_aside.empty()) {
+    const double threshold = std::max(options.outlier_px, options.outlier_factor * Median(errors));
+    std::vector<int> back = active;
+    for (int v : set_aside) {
+      Eigen::Vector2d px;
+      if (ProjectWorldPoint(cameras[views[v].camera], x, &px) &&
+          (px - views[v].px).norm() <= threshold) {
+        back.push_back(v);
+      }
+    }
+    if (back.size() > active.size()) {
+      std::sort(back.begin(), back.end());
+      Eigen::Vector3d y;
+      std::vector<double> e;
+      if (SolveViews(cameras, views, back, &y, &e) &&
+          SumSquares(e) / e.size() <= threshold * threshold) {
+        active = back;
+        x = y;
+        errors = std::move(e);
+      }
+    }
+  }
+  r.outliers = static_cast<int>(views.size() - active.size());
+  r.x = x;
+  r.ncams = static_cast<int>(active.size());
+  r.sum_sq = SumSquares(errors);
+  r.rms = std::sqrt(r.sum_sq / active.size());
+  r.ok = r.rms <= options.max_reproj_px;
+  return r;
+}
+}  // namespace
+
+std::vector<Marker3d> Triangulate(const Rig& rig, const std::vector<Observation2d>& obs,
+                                  const TriangulationOptions& options,
+                                  TriangulationSummary* summary) {
+  std::string error;
+  if (!options.IsValid(&error)) throw Error("triangulation options: " + error);
+  const auto start = Clock::now();
+
+  // Corner observations (0-3) with finite pixels, keyed by (frame, tag, corner, camera);
+  // for a camera seen twice, `detected` wins over `tracked`, then the larger margin.
+  struct Entry {
+    int frame, tag, corner, camera, rank;
+    double margin;
+    size_t index;
+  };
+  std::map<std::string, int> camera_index;
+  for (size_t i = 0; i < rig.cameras.size(); ++i) camera_index[rig.cameras[i].name] = i;
+  std::vector<Entry> entries;
+  entries.reserve(obs.size());
+  for (size_t i = 0; i < obs.size(); ++i) {
+    const Observation2d& o = obs[i];
+    if (o.corner < 0 || o.corner > 3 || !std::isfinite(o.u) || !std::isfinite(o.v)) continue;
+    auto it = camera_index.find(o.camera);
+    if (it == camera_index.end()) {
+      throw Error("triangulate: camera '" + o.camera + "' of the 2D tracks is not in the rig");
+    }
+    entries.push_back(
+        {o.frame, o.tag, o.corner, it->second, o.source == "detected" ? 0 : 1, o.margin, i});
+  }
+  std::sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) {
+    return std::tie(a.frame, a.tag, a.corner, a.camera, a.rank, b.margin, a.index) <
+           std::tie(b.frame, b.tag, b.corner, b.camera, b.rank, a.margin, b.index);
+  });
+  entries.erase(std::unique(entries.begin(), entries.end(),
+                            [](const Entry& a, const Entry& b) {
+                              return a.frame == b.frame && a.tag == b.tag && a.corner == b.corner &&
+                                     a.camera == b.camera;
+                            }),
+                entries.end());
+
+  // Undistort per camera in one batch each.
+  std::vector<View> all(entries.size());
+  {
+    std::vector<std::vector<size_t>> by_camera(rig.cameras.size());
+    for (size_t i = 0; i < entries.size(); ++i) by_camera[entries[i].camera].push_back(i);
+    for (size_t c = 0; c < rig.cameras.size(); ++c) {
+      std::vector<Eigen::Vector2d> px(by_camera[c].size());
+      for (size_t j = 0; j < px.size(); ++j) {
+        const Observation2d& o = obs[entries[by_camera[c][j]].index];
+        px[j] = Eigen::Vector2d(o.u, o.v);
+      }
+      const std::vector<Eigen::Vector2d> xn = rig.cameras[c].PixelsToNormalized(px);
+      for (size_t j = 0; j < px.size(); ++j)
+        all[by_camera[c][j]] = {static_cast<int>(c), px[j], xn[j]};
+    }
+  }
+
+  // Groups: runs of one (frame, tag, corner) with at least min_cameras cameras.
+  std::vector<std::pair<size_t, size_t>> groups;
+  for (size_t b = 0; b < entries.size();) {
+    size_t e = b + 1;
+    while (e < entries.size() && entries[e].frame == entries[b].frame &&
+           entries[e].tag == entries[b].tag && entries[e].corner == entries[b].corner) {
+      ++e;
+    }
+    if (static_cast<int>(e - b) >= options.min_cameras) groups.emplace_back(b, e);
+    b = e;
+  }
+
+  // Solve the groups in parallel; results land in their group's slot, so the output
+  // order does not depend on the threads.
+  std::vector<PointResult> results(groups.size());
+  constexpr size_t kBlock = 256;
+  std::atomic<size_t> next_block{0};
+  auto worker = [&]() {
+    std::vector<View> views;
+    for (size_t block = next_block++; block * kBlock < groups.size(); block = next_block++) {
+      const size_t end = std::min(groups.size(), (block + 1) * kBlock);
+      for (size_t g = block * kBlock; g < end; ++g) {
+        views.assign(all.begin() + groups[g].first, all.begin() + groups[g].second);
+        results[g] = SolvePoint(rig.cameras, views, options);
+      }
+    }
+  };
+  const int workers = WorkerCount(static_cast<long>(groups.size()), 2 * kBlock);
+  std::vector<std::thread> pool;
+  for (int w = 1; w < workers; ++w) pool.emplace_back(worker);
+  worker();
+  for (std::thread& t : pool) t.join();
+
+  TriangulationSummary s;
+  std::vector<Marker3d> markers;
+  markers.reserve(groups.size());
+  double sum_sq = 0;
+  long n_obs = 0;
+  for (size_t g = 0; g < groups.size(); ++g) {
+    const PointResult& r = results[g];
+    s.outlier_views += r.outliers;
+    if (!r.ok) {
+      ++s.dropped;
+      continue;
+    }
+    const Entry& e = entries[groups[g].first];
+    Marker3d m;
+    m.frame = e.frame;
+    m.tag = e.tag;
+    m.corner = e.corner;
+    m.x = r.x;
+    m.ncams = r.ncams;
+    m.reproj_px = r.rms;
+    markers.push_back(m);
+    sum_sq += r.sum_sq;
+    n_obs += r.ncams;
+  }
+  s.points = static_cast<long>(markers.size());
+  s.reprojection_rms_px = n_obs > 0 ? std::sqrt(sum_sq / n_obs) : 0.0;
+  s.seconds = Seconds(start, Clock::now());
+  if (summary != nullptr) *summary = s;
+  return markers;
+}
+
+// ---------------------------------------------------------------------------------------
+// markers3d.csv and markers.trc
+
+namespace {
+
+bool MarkerLess(const Marker3d& a, const Marker3d& b) {
+  return std::tie(a.frame, a.tag, a.corner) < std::tie(b.frame, b.tag, b.corner);
+}
+
+}  // namespace
+
+void WriteMarkers3dCsv(const fs::path& path, const std::vector<Marker3d>& markers) {
+  std::vector<Marker3d> rows = markers;
+  std::stable_sort(rows.begin(), rows.end(), MarkerLess);
+  std::string out = "frame,tag,corner,x,y,z,ncams,reproj_px,filled\n";
+  out.reserve(out.size() + rows.size() * 72);
+  for (const Marker3d& m : rows) {
+    out += std::to_string(m.frame) + ',' + std::to_string(m.tag) + ',' + std::to_string(m.corner) +
+           ',' + FormatDouble(m.x.x(), 10) + ',' + FormatDouble(m.x.y(), 10) + ',' +
+           FormatDouble(m.x.z(), 10) + ',' + std::to_string(m.ncams) + ',' +
+           FormatDouble(m.reproj_px, 6) + ',' + (m.filled ? "1" : "0") + '\n';
+  }
+  WriteFileAtomic(path, out);
+}
+
+std::vector<Marker3d> ReadMarkers3dCsv(const fs::path& path) {
+  const CsvTable table = ReadCsvFile(path);
+  const int c_frame = table.Column("frame", path), c_tag = table.Column("tag", path),
+            c_corner = table.Column("corner", path), c_x = table.Column("x", path),
+            c_y = table.Column("y", path), c_z = table.Column("z", path),
+            c_ncams = table.Column("ncams", path), c_reproj = table.Column("reproj_px", path),
+            c_filled = table.Column("filled", path);
+  std::vector<Marker3d> markers;
+  markers.reserve(table.rows.size());
+  for (size_t r = 0; r < table.rows.size(); ++r) {
+    const auto& row = table.rows[r];
+    Marker3d m;
+    m.frame = ParseInt(row[c_frame], path);
+    m.tag = ParseInt(row[c_tag], path);
+    m.corner = ParseInt(row[c_corner], path);
+    m.x = Eigen::Vector3d(ParseDouble(row[c_x], path), ParseDouble(row[c_y], path),
+                          ParseDouble(row[c_z], path));
+    m.ncams = ParseInt(row[c_ncams], path);
+    m.reproj_px = ParseDouble(row[c_reproj], path);
+    const int filled = ParseInt(row[c_filled], path);
+    if (filled != 0 && filled != 1) {
+      throw Error(path, "row " + std::to_string(r + 2) + ": filled must be 0 or 1");
+    }
+    m.filled = filled == 1;
+    markers.push_back(m);
+  }
+  return markers;
+}
+
+void WriteTrc(const fs::path& path, const std::vector<Marker3d>& markers, double fps,
+              int num_frames) {
+  if (!(fps > 0)) throw Error(path, "TRC needs a positive frame rate");
+  // Marker columns: every (tag, corner) that occurs, in order.
+  std::map<std::pair<int, int>, int> column;
+  int max_frame = -1;
+  for (const Marker3d& m : markers) {
+    column.emplace(std::make_pair(m.tag, m.corner), 0);
+    max_frame = std::max(max_frame, m.frame);
+  }
+  int next = 0;
+  for (auto& [key, c] : column) c = next++;
+  const int frames = std::max(num_frames, max_frame + 1);
+  const int n = static_cast<int>(column.size());
+  std::vector<double> cells(static_cast<size_t>(frames) * n * 3,
+                            std::numeric_limits<double>::quiet_NaN());
+  for (const Marker3d& m : markers) {
+    if (m.frame < 0) continue;
+    const size_t at = (static_cast<size_t>(m.frame) * n + column[{m.tag, m.corner}]) * 3;
+    for (int a = 0; a < 3; ++a) cells[at + a] = m.x[a] * 1000.0;  // metres to millimetres
+  }
+  const std::string rate = FormatDouble(fps, 10);
+  std::ostringstream out;
+  out << "PathFileType\t4\t(X/Y/Z)\t" << path.filename().string() << "\n";
+  out << "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame"
+         "\tOrigNumFrames\n";
+  out << rate << '\t' << rate << '\t' << frames << '\t' << n << "\tmm\t" << rate << "\t1\t"
+      << frames << "\n";
+  out << "Frame#\tTime";
+  for (const auto& [key, c] : column) out << "\ttag" << key.first << "_c" << key.second << "\t\t";
+  out << "\n\t";
+  for (int i = 1; i <= n; ++i) out << "\tX" << i << "\tY" << i << "\tZ" << i;
+  out << "\n\n";
+  // Frame# counts from 1 as OpenSim's files do; Time is frame / fps with frames from 0.
+  for (int f = 0; f < frames; ++f) {
+    out << (f + 1) << '\t' << FormatDouble(f / fps, 10);
+    for (int i = 0; i < n * 3; ++i) {
+      const double v = cells[(static_cast<size_t>(f) * n) * 3 + i];
+      out << '\t';
+      if (std::isfinite(v)) out << FormatDouble(v, 10);
+    }
+    out << '\n';
+  }
+  WriteFileAtomic(path, out.str());
+}
+
+}  // namespace muybridge::tracking
