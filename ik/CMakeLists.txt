@@ -2,6 +2,24 @@
 add_library(muybridge_ik
   src/skeleton.cc
   src/kinematics.cc
-  src/motion.cc)
+  src/motion.cc
+  src/solver.cc
+  src/solver_ceres.cc
+  src/gradient_descent.cc)
 target_include_directories(muybridge_ik PUBLIC include)
 target_link_libraries(muybridge_ik PUBLIC muybridge_capture Ceres::ceres)
+
+if(MUYBRIDGE_BUILD_TESTS)
+  add_executable(muybridge_ik_test tests/ik_test.cc)
+  # The tests also check the solvers' internals (src/solver_internal.h).
+  target_include_directories(muybridge_ik_test PRIVATE src)
+  target_link_libraries(muybridge_ik_test PRIVATE muybridge_ik GTest::gtest_main)
+  add_test(NAME ik COMMAND muybridge_ik_test)
+endif()
+
+if(MUYBRIDGE_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_executable(muybridge_ik_bench bench/ik_bench.cc)
+  target_include_directories(muybridge_ik_bench PRIVATE src tests)
+  target_link_libraries(muybridge_ik_bench PRIVATE muybridge_ik benchmark::benchmark)
+endif()

@@ -37,6 +37,17 @@ Eigen::Vector3d MatrixToEuler3(const std::string& order, const Eigen::Matrix3d& 
   } else {
     alt = Eigen::Vector3d(e[0] + M_PI, M_PI - e[1], e[2] + M_PI);
   }
+  // At gimbal lock (middle angle 0 or pi for a proper order, +-pi/2 for a Cardan one) only a
+  // combination of the first and third angles is defined: keep the first at the hint and
+  // give the third what remains, so that a pose near the lock does not jump.
+  const double lock = order[0] == order[2] ? std::abs(std::sin(e[1])) : std::abs(std::cos(e[1]));
+  if (lock < 1e-7) {
+    const Eigen::Matrix3d rest = (AxisRotation<double>(order[0], hint[0]) *
+                                  AxisRotation<double>(order[1], e[1])).transpose() * R;
+    const int k = AxisIndex(order[2]);
+    const double third = std::atan2(rest((k + 2) % 3, (k + 1) % 3), rest((k + 1) % 3, (k + 1) % 3));
+    return Eigen::Vector3d(hint[0], Unwrap(e[1], hint[1]), Unwrap(third, hint[2]));
+  }
   Eigen::Vector3d best = e;
   double best_d = 1e300;
   for (const Eigen::Vector3d& c : {e, alt}) {

@@ -1,10 +1,20 @@
 // Inverse kinematics: fit a Skeleton's pose to 3D marker observations, frame by frame.
 //
 // IkSolver (Ceres): per frame, warm-started from the previous frame, it minimises
-//   sum over observed tag corners  rho(|x_model - x_observed|^2 · weight)
+//   sum over observed tags  rho(sum over the tag's corners |x_model - x_observed|^2 · weight)
 //   + sum over DOFs  (w_motion · (q - q_prev))^2        (the notes' "minimise joint motion")
 // with hinge and saddle limits as parameter bounds and sockets (and the root rotation) on
-// SO(3) as quaternions with a manifold, so that no socket sits on a singular Euler chart.
+// SO(3) as quaternions (ceres::EigenQuaternionManifold, stored x, y, z, w), so that no socket
+// sits on a singular Euler chart. rho is a Cauchy loss of scale robust_scale_m·sqrt(corners
+// of the tag), which treats a whole tag displaced by d like one corner displaced by d.
+// Socket (and root) Euler limits are a soft penalty on the Euler angles in the joint's order;
+// returned poses are converted back to Euler DOFs (unwrapped towards the previous pose) and
+// clamped, so no returned pose breaks a limit. One residual block per observed tag, over the
+// parameter blocks of the chain root→segment only, with analytic Jacobians (3× faster than
+// DynamicAutoDiffCostFunction here; both are checked against each other in the tests).
+// Hinge/saddle angles that reach a bound are held there and released when the gradient
+// points back inside (an active set: Ceres' projected steps stall on an active bound), and
+// from a far warm start the Cauchy scale is graduated down from the median corner distance.
 // GradientDescentSolver is the lecture notes' baseline: finite-difference dE/dθ on the
 // Euler angles, θ ← θ − μ·dE/dθ. Both share the interface below.
 #pragma once
@@ -61,8 +71,13 @@ struct FrameResult {
   std::string flag_reason;
   int iterations = 0;
   double cost = 0;         // final cost
+  // Residuals of the solved pose (also for a flagged frame, to show why it was flagged).
   double rms_m = 0;        // RMS marker residual, metres (over the frame's observations)
   double max_m = 0;        // largest marker residual, metres
+  // Observations farther than 3·flag_rms_m from the solved model. They count in rms_m and
+  // max_m but not in the flag tests (rms, min_markers), so one wrong marker flags no frame;
+  // a frame with more than a quarter of its observations outlying is flagged.
+  int outliers = 0;
 };
 
 struct IkSummary {
@@ -70,7 +85,7 @@ struct IkSummary {
   int solved = 0;
   int flagged = 0;
   double total_seconds = 0;   // wall clock of the whole solve
-  double mean_iterations = 0;
+  double mean_iterations = 0;  // over all frames (a frame flagged before solving counts 0)
   std::string solver;         // "ceres" or "gradient-descent"
   std::string BriefReport() const;
 };
@@ -78,8 +93,12 @@ struct IkSummary {
 class PoseSolver {
  public:
   virtual ~PoseSolver() = default;
+  // "ceres" or "gradient-descent" (IkSummary::solver).
+  virtual std::string Name() const { return ""; }
   // Solves one frame, warm-started from `initial` (a DOF vector). `previous` is the pose
-  // the minimal-motion term pulls towards (usually the same as initial).
+  // the minimal-motion term pulls towards (usually the same as initial) and the hint that
+  // Euler angles are unwrapped towards; empty when there is none (the first frame of a
+  // sequence): then there is no motion term and the hint is `initial`.
   virtual FrameResult Solve(const FrameObservations& obs, const Eigen::VectorXd& initial,
                             const Eigen::VectorXd& previous) = 0;
 };
@@ -88,7 +107,10 @@ class PoseSolver {
 std::unique_ptr<PoseSolver> MakeCeresSolver(const Skeleton& s, const IkOptions& options);
 
 struct GradientDescentOptions {
-  double step = 0.5;            // μ, scaled per DOF as described in the implementation
+  // μ. DOF d steps by μ·(dE/dθ_d)/c_d, c_d a bound of ∂²E/∂θ_d² at the start pose (2·Σw for a
+  // translation, 2·Σw·ℓ² for a rotation, ℓ from the joint to each corner it moves); μ grows
+  // ×1.2 after a step that lowers E and halves after one that does not (gradient_descent.cc).
+  double step = 0.5;
   double fd_delta = 1e-6;       // Δθ for the finite difference (radians; metres for the root)
   int max_iterations = 20000;   // per frame
   double tolerance = 1e-12;     // stop when E changes less than this between iterations
@@ -99,11 +121,15 @@ struct GradientDescentOptions {
 std::unique_ptr<PoseSolver> MakeGradientDescentSolver(const Skeleton& s,
                                                       const GradientDescentOptions& options);
 
-// A pose that places the skeleton roughly over the observations (root translation at the
-// observations' centroid minus the rest offset; rotations at rest). Used for frame 0.
+// A pose that places the skeleton roughly over the observations: joints at rest (clamped into
+// their limits), the root placed by a rigid fit (Eigen::umeyama) of the rest-pose corners to
+// the observed ones — those on the root segment when they span a plane, else all of them —
+// or, with fewer than 3 usable corners, by the observations' centroid minus the rest
+// centroid. Used for frame 0.
 Eigen::VectorXd InitialPose(const Skeleton& s, const FrameObservations& obs);
 
-// Solves every frame in order, each warm-started from the last solved one. Frames with no
+// Solves every frame in order, each warm-started from the last solved one (previous = that
+// pose); until a frame is solved, from InitialPose with no previous pose. Frames with no
 // usable observations are flagged. Fills `summary`.
 std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
                                        const std::vector<FrameObservations>& frames,

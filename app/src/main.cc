@@ -1,0 +1,241 @@
+// muybridge: the command-line program (DESIGN.md §3).
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <iostream>
+#include <thread>
+
+#include "muybridge/capture/io.h"
+#include "muybridge/synth/synth.h"
+#include "pipeline.h"
+
+#ifndef MUYBRIDGE_VERSION
+#define MUYBRIDGE_VERSION "0.0.0"
+#endif
+
+namespace fs = std::filesystem;
+using muybridge::Error;
+namespace app = muybridge::app;
+
+namespace {
+
+void ParseSize(const std::string& s, int* w, int* h) {
+  const auto x = s.find('x');
+  try {
+    if (x == std::string::npos) throw std::invalid_argument(s);
+    *w = std::stoi(s.substr(0, x));
+    *h = std::stoi(s.substr(x + 1));
+  } catch (const std::exception&) {
+    throw Error("--size must be WIDTHxHEIGHT, e.g. 1280x720 (got '" + s + "')");
+  }
+}
+
+void PrintHeadline(const nlohmann::json& report) {
+  std::cout << "Headline figures (" << report.value("take", "") << ", " << report.value("frames", 0) << " frames, "
+            << report.value("cameras", 0) << " cameras):\n";
+  for (const auto& [k, v] : app::HeadlineFigures(report))
+    std::cout << "  " << k << ": " << (v.is_null() ? std::string("null") : v.dump()) << "\n";
+}
+
+int DefaultThreads() { return std::max(1u, std::thread::hardware_concurrency()); }
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App cli{
+      "muybridge: multi-camera AprilTag motion capture. Tracks tags in synchronized videos, triangulates "
+      "them, fits a jointed skeleton by Ceres inverse kinematics and exports glTF clips; renders "
+      "synthetic takes with ground truth and reports accuracy against it.",
+      "muybridge"};
+  cli.set_version_flag("--version", std::string("muybridge ") + MUYBRIDGE_VERSION);
+  cli.require_subcommand(1);
+  cli.failure_message([](const CLI::App*, const CLI::Error& e) {
+    return std::string("muybridge: ") + e.what() + " (see --help)\n";
+  });
+
+  // demo
+  std::string demo_out = "out/demo";
+  auto* demo = cli.add_subcommand("demo", "Render a small synthetic take (the leg, 6 cameras), process it end to "
+                                          "end and print the headline figures; results in DIR/out/take/.");
+  demo->add_option("--out", demo_out, "output folder")->capture_default_str();
+
+  // synth
+  muybridge::synth::SynthOptions so;
+  std::string size = "1280x720", bvh, contact_sheet;
+  double offsets = 0, subject_error = 0;
+  bool no_cameras = false;
+  std::string synth_out;
+  auto* synth = cli.add_subcommand("synth", "Render a Muybridge-style synthetic take with full ground truth (truth/).");
+  synth->add_option("--scene", so.scene, "leg | human-walk | human-run | horse-gallop")->capture_default_str();
+  synth->add_option("--rig", so.rig, "ring | muybridge-line")->capture_default_str();
+  synth->add_option("--cameras", so.cameras, "number of cameras")->capture_default_str();
+  synth->add_option("--frames", so.frames, "number of frames")->capture_default_str();
+  synth->add_option("--fps", so.fps, "frames per second")->capture_default_str();
+  synth->add_option("--size", size, "image size WIDTHxHEIGHT")->capture_default_str();
+  synth->add_option("--preset", so.preset, "clean (PNG, no noise) | realistic (H.264, noise)")->capture_default_str();
+  synth->add_option("--seed", so.seed, "random seed (same seed, same bytes)")->capture_default_str();
+  synth->add_option("--bvh", bvh, "drive the human from a BVH file (not available yet)");
+  synth->add_option("--offsets", offsets, "per-camera frame offsets up to MAX (not available yet)");
+  synth->add_option("--subject-error", subject_error, "true subject off the template by up to PCT % (not available yet)");
+  synth->add_flag("--no-cameras", no_cameras, "leave cameras.json out (not available yet)");
+  synth->add_option("--contact-sheet", contact_sheet, "write a contact sheet PNG (not available yet)");
+  synth->add_option("--threads", so.threads, "render threads (output does not depend on it)")->capture_default_str();
+  synth->add_option("--out", synth_out, "take folder to create")->required();
+
+  // calibrate
+  std::string calib_take, calib_out;
+  bool calib_force = false;
+  auto* calibrate = cli.add_subcommand("calibrate", "Calibrate the rig from the AprilTag board in TAKE/calib/ "
+                                                    "(board.json, <cam>.mp4) -> TAKE/cameras.json.");
+  calibrate->add_option("TAKE", calib_take, "take folder")->required();
+  calibrate->add_option("--out", calib_out, "cameras.json to write (default: TAKE/cameras.json)");
+  calibrate->add_flag("--force", calib_force, "overwrite an existing cameras.json");
+
+  // track
+  std::string take_dir, out_dir;
+  app::TrackStageOptions track_opt;
+  track_opt.threads = DefaultThreads();
+  auto* track = cli.add_subcommand("track", "Detect AprilTags in every frame of every camera -> DIR/tracks2d.csv; "
+                                            "copies the take's inputs into DIR/inputs/.");
+  track->add_option("TAKE", take_dir, "take folder")->required();
+  track->add_option("--out", out_dir, "results folder DIR")->required();
+  track->add_option("--threads", track_opt.threads, "cameras processed in parallel")->capture_default_str();
+  track->add_option("--decimate", track_opt.quad_decimate, "apriltag quad_decimate")->capture_default_str();
+  track->add_option("--transfer", track_opt.transfer,
+                    "the video's transfer curve: srgb (undone before detection) | linear")
+      ->capture_default_str();
+
+  // triangulate
+  std::string dir;
+  auto* tri = cli.add_subcommand("triangulate", "Triangulate tag corners -> DIR/markers3d.csv, DIR/markers.trc.");
+  tri->add_option("DIR", dir, "results folder")->required();
+
+  // solve
+  app::SolveStageOptions solve_opt;
+  std::string smooth = "off";
+  auto* solve = cli.add_subcommand("solve", "Fit the skeleton by inverse kinematics -> DIR/motion.csv, motion.mot, "
+                                            "joints3d.csv, ik_residuals.csv.");
+  solve->add_option("DIR", dir, "results folder")->required();
+  solve->add_option("--solver", solve_opt.solver,
+                    "ceres (default) | gradient-descent (the lecture notes' baseline)")->capture_default_str();
+  solve->add_option("--fit", solve_opt.fit, "markers (fit to triangulated markers; default) | 2d (not available yet)")
+      ->capture_default_str();
+  solve->add_option("--smooth", smooth, "off (per-frame; default) | on (not available yet)")->capture_default_str();
+
+  // export
+  std::string format = "glb";
+  auto* exp = cli.add_subcommand("export", "Export the solved motion -> DIR/clip.glb (or .gltf, .bvh).");
+  exp->add_option("DIR", dir, "results folder")->required();
+  exp->add_option("--format", format, "glb | gltf | bvh")->capture_default_str();
+
+  // report
+  std::string truth;
+  auto* rep = cli.add_subcommand("report", "Compare every stage against truth -> DIR/report.json, DIR/report.html.");
+  rep->add_option("DIR", dir, "results folder")->required();
+  rep->add_option("--truth", truth, "truth folder (default: the recorded take's truth/)");
+
+  // process
+  std::vector<std::string> takes;
+  app::ProcessOptions proc_opt;
+  std::string proc_out = "out";
+  auto* proc = cli.add_subcommand("process", "Run every stage for each take (take folders or folders of takes); "
+                                             "writes DIR/<take>/ and DIR/summary.csv, DIR/summary.html.");
+  proc->add_option("TAKE", takes, "take folders, or folders that hold take folders")->required();
+  proc->add_option("--out", proc_out, "output folder")->capture_default_str();
+  proc->add_option("--jobs", proc_opt.jobs, "takes processed in parallel")->capture_default_str();
+
+  try {
+    cli.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return cli.exit(e);
+  }
+
+  try {
+    if (*synth) {
+      ParseSize(size, &so.width, &so.height);
+      if (!bvh.empty()) throw Error("synth: --bvh is not available yet");
+      if (offsets != 0) throw Error("synth: --offsets is not available yet");
+      if (subject_error != 0) throw Error("synth: --subject-error is not available yet");
+      if (no_cameras) throw Error("synth: --no-cameras is not available yet");
+      if (!contact_sheet.empty()) throw Error("synth: --contact-sheet is not available yet");
+      so.out = synth_out;
+      std::string err;
+      if (!so.IsValid(&err)) throw Error("synth: " + err);
+      muybridge::synth::SynthSummary s;
+      muybridge::synth::Synthesize(so, &s);
+      std::cout << "wrote " << synth_out << ": " << s.cameras << " cameras, " << s.frames << " frames, video "
+                << s.video_s << " s\n";
+    } else if (*calibrate) {
+      const fs::path out = calib_out.empty() ? fs::path(calib_take) / "cameras.json" : fs::path(calib_out);
+      const auto rec = app::RunCalibrate(calib_take, out, calib_force, DefaultThreads());
+      std::cout << rec["brief"].get<std::string>() << "\nwrote " << out.string() << "\n";
+    } else if (*track) {
+      app::RunTrack(take_dir, out_dir, track_opt);
+      std::cout << "wrote " << (fs::path(out_dir) / "tracks2d.csv").string() << "\n";
+    } else if (*tri) {
+      app::RunTriangulate(dir);
+      std::cout << "wrote " << (fs::path(dir) / "markers3d.csv").string() << "\n";
+    } else if (*solve) {
+      if (smooth != "on" && smooth != "off") throw Error("solve: --smooth must be 'on' or 'off'");
+      solve_opt.smooth = smooth == "on";
+      app::RunSolve(dir, solve_opt);
+      std::cout << "wrote " << (fs::path(dir) / "motion.csv").string() << "\n";
+    } else if (*exp) {
+      app::RunExport(dir, format);
+      std::cout << "exported " << format << " into " << dir << "\n";
+    } else if (*rep) {
+      const auto r = app::RunReport(dir, truth);
+      PrintHeadline(r);
+    } else if (*proc) {
+      std::vector<fs::path> paths(takes.begin(), takes.end());
+      proc_opt.out = proc_out;
+      const int failed = app::RunProcess(paths, proc_opt);
+      std::cout << "summary: " << (fs::path(proc_out) / "summary.csv").string() << "\n";
+      if (failed) {
+        std::cerr << "muybridge: " << failed << " take(s) failed; see " << (fs::path(proc_out) / "summary.csv").string()
+                  << "\n";
+        return 1;
+      }
+    } else if (*demo) {
+      const auto t0 = std::chrono::steady_clock::now();
+      const fs::path root = demo_out;
+      std::error_code ec;
+      // A previous demo's take is replaced; anything else in the way is refused.
+      if (fs::exists(root / "take", ec)) {
+        if (!fs::exists(root / "take" / "take.json", ec))
+          throw Error(root / "take", "exists and is not a take; choose another --out");
+        fs::remove_all(root / "take", ec);
+      }
+      muybridge::synth::SynthOptions d;
+      d.scene = "leg";
+      d.rig = "ring";
+      d.cameras = 6;
+      d.frames = 60;
+      d.width = 800;
+      d.height = 600;
+      d.preset = "realistic";
+      d.out = root / "take";
+      std::string err;
+      if (!d.IsValid(&err)) throw Error("demo: " + err);
+      std::cout << "demo: rendering the leg take (6 cameras, 60 frames, 800x600, realistic) into " << d.out.string()
+                << "\n";
+      muybridge::synth::SynthSummary s;
+      muybridge::synth::Synthesize(d, &s);
+      app::ProcessOptions p;
+      p.out = root / "out";
+      const int failed = app::RunProcess({d.out}, p);
+      if (failed) throw Error("demo: processing the take failed; see " + (p.out / "summary.csv").string());
+      const auto report = muybridge::ReadJsonFile(p.out / "take" / "report.json");
+      PrintHeadline(report);
+      std::cout << "report: " << (p.out / "take" / "report.html").string() << "\nclip: "
+                << (p.out / "take" / "clip.glb").string() << "\ndemo took "
+                << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() << " s\n";
+    }
+  } catch (const std::exception& e) {
+    std::string msg = e.what();
+    for (char& c : msg)
+      if (c == '\n') c = ' ';
+    std::cerr << "muybridge: " << msg << "\n";
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,138 @@
+// `muybridge process`: every stage for each take, in parallel over takes, with a summary.
+#include <atomic>
+#include <iostream>
+#include <mutex>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include "muybridge/capture/io.h"
+#include "pipeline.h"
+
+namespace muybridge::app {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+struct TakeOutcome {
+  std::string name;
+  bool ok = false;
+  std::string reason;
+  json report;
+};
+
+std::string CsvCell(const json& v) {
+  if (v.is_null()) return "";
+  if (v.is_number()) return FormatDouble(v.get<double>(), 9);
+  std::string s = v.is_string() ? v.get<std::string>() : v.dump();
+  for (char& c : s)
+    if (c == ',' || c == '\n') c = ';';
+  return s;
+}
+}  // namespace
+
+int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& options) {
+  const auto takes = FindTakes(inputs);
+  std::set<std::string> names;
+  for (const auto& t : takes)
+    if (!names.insert(fs::absolute(t).lexically_normal().filename().string()).second)
+      throw Error(t, "two takes share the name '" + t.filename().string() + "'; their outputs would collide");
+  std::error_code ec;
+  fs::create_directories(options.out, ec);
+  if (ec) throw Error(options.out, "cannot create folder: " + ec.message());
+
+  const int jobs = std::max(1, std::min<int>(options.jobs, static_cast<int>(takes.size())));
+  const int threads_per_take = std::max(1, static_cast<int>(std::thread::hardware_concurrency()) / jobs);
+  std::vector<TakeOutcome> outcomes(takes.size());
+  std::mutex print_mutex;
+  std::atomic<size_t> next{0};
+  auto say = [&](const std::string& line) {
+    if (options.quiet) return;
+    std::lock_guard<std::mutex> lock(print_mutex);
+    std::cout << line << std::endl;
+  };
+  auto work = [&]() {
+    for (size_t i = next++; i < takes.size(); i = next++) {
+      const fs::path take = fs::absolute(takes[i]).lexically_normal();
+      TakeOutcome& out = outcomes[i];
+      out.name = take.filename().string();
+      const fs::path dir = options.out / out.name;
+      const std::string tag = "[" + std::to_string(i + 1) + "/" + std::to_string(takes.size()) + "] " + out.name;
+      std::string stage = "track";
+      try {
+        TrackStageOptions topt;
+        topt.threads = threads_per_take;
+        fs::path cameras_json;
+        std::error_code fec;
+        if (!fs::exists(take / "cameras.json", fec)) {
+          // No rig: calibrate from calib/ into the results (the take is never changed).
+          if (!fs::exists(take / "calib" / "board.json", fec))
+            throw Error(take / "cameras.json", "not found, and there is no calib/board.json to calibrate from");
+          stage = "calibrate";
+          say(tag + ": calibrate");
+          cameras_json = dir / "inputs" / "cameras.json";
+          const json rec = RunCalibrate(take, cameras_json, /*force=*/true, threads_per_take);
+          WriteStageRecord(dir, "calibrate", rec);
+        } else {
+          // A stale calibration record from an earlier run must not reach the report.
+          fs::remove(dir / "stages" / "calibrate.json", fec);
+        }
+        stage = "track";
+        say(tag + ": track");
+        RunTrack(take, dir, topt, cameras_json);
+        stage = "triangulate";
+        say(tag + ": triangulate");
+        RunTriangulate(dir);
+        stage = "solve";
+        say(tag + ": solve");
+        RunSolve(dir, SolveStageOptions{});
+        stage = "export";
+        say(tag + ": export");
+        RunExport(dir, "glb");
+        stage = "report";
+        say(tag + ": report");
+        out.report = RunReport(dir, {});
+        out.ok = true;
+        say(tag + ": ok");
+      } catch (const std::exception& e) {
+        out.reason = stage + ": " + e.what();
+        say(tag + ": FAILED at " + out.reason);
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int j = 0; j < jobs; ++j) pool.emplace_back(work);
+  for (auto& t : pool) t.join();
+
+  // summary.csv and summary.html
+  std::ostringstream csv, html;
+  csv << "take,status,reason";
+  const auto header = HeadlineFigures(json::object());
+  for (const auto& [k, v] : header) csv << ',' << k;
+  csv << '\n';
+  html << "<!doctype html><html><head><meta charset='utf-8'><title>muybridge summary</title><style>"
+          "body{font:14px sans-serif;margin:2em}table{border-collapse:collapse}td,th{border:1px solid #ccc;"
+          "padding:2px 8px}.failed{background:#fdd}</style></head><body><h1>muybridge summary</h1><table><tr>"
+          "<th>take</th><th>status</th><th>reason</th>";
+  for (const auto& [k, v] : header) html << "<th>" << k << "</th>";
+  html << "</tr>";
+  int failed = 0;
+  for (const auto& o : outcomes) {
+    if (!o.ok) ++failed;
+    csv << CsvCell(o.name) << ',' << (o.ok ? "ok" : "failed") << ',' << CsvCell(o.reason);
+    html << "<tr class='" << (o.ok ? "ok" : "failed") << "'><td><a href='" << o.name << "/report.html'>" << o.name
+         << "</a></td><td>" << (o.ok ? "ok" : "failed") << "</td><td>" << CsvCell(o.reason) << "</td>";
+    for (const auto& [k, v] : HeadlineFigures(o.ok ? o.report : json::object())) {
+      csv << ',' << CsvCell(v);
+      html << "<td>" << CsvCell(v) << "</td>";
+    }
+    csv << '\n';
+    html << "</tr>";
+  }
+  html << "</table></body></html>\n";
+  WriteFileAtomic(options.out / "summary.csv", csv.str());
+  WriteFileAtomic(options.out / "summary.html", html.str());
+  return failed;
+}
+
+}  // namespace muybridge::app

@@ -1,0 +1,322 @@
+// What both IK solvers share: options, summaries, the initial pose, the sequence loop,
+// residual figures and Euler angles within limits.
+#include "muybridge/ik/solver.h"
+
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <set>
+#include <sstream>
+
+#include "muybridge/capture/io.h"
+#include "muybridge/ik/kinematics.h"
+#include "solver_internal.h"
+
+namespace muybridge::ik {
+
+bool IkOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = "IkOptions: " + m;
+    return false;
+  };
+  if (!(robust_scale_m > 0)) return fail("robust_scale_m must be > 0");
+  if (!(motion_weight >= 0)) return fail("motion_weight must be >= 0");
+  if (!(translation_motion_scale >= 0)) return fail("translation_motion_scale must be >= 0");
+  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (min_markers < 1) return fail("min_markers must be >= 1");
+  if (!(flag_rms_m > 0)) return fail("flag_rms_m must be > 0");
+  if (num_threads < 1) return fail("num_threads must be >= 1");
+  return true;
+}
+
+bool GradientDescentOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = "GradientDescentOptions: " + m;
+    return false;
+  };
+  if (!(step > 0)) return fail("step must be > 0");
+  if (!(fd_delta > 0)) return fail("fd_delta must be > 0");
+  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (!(tolerance >= 0)) return fail("tolerance must be >= 0");
+  if (min_markers < 1) return fail("min_markers must be >= 1");
+  if (!(flag_rms_m > 0)) return fail("flag_rms_m must be > 0");
+  return true;
+}
+
+std::string IkSummary::BriefReport() const {
+  std::ostringstream o;
+  o << (solver.empty() ? "ik" : solver) << ": " << frames << " frames, " << solved << " solved, "
+    << flagged << " flagged, " << FormatDouble(mean_iterations, 3) << " iterations/frame, "
+    << FormatDouble(total_seconds, 4) << " s";
+  if (frames > 0) o << " (" << FormatDouble(1000.0 * total_seconds / frames, 3) << " ms/frame)";
+  return o.str();
+}
+
+namespace internal {
+
+double GimbalDistance(const std::string& order, double middle) {
+  return order[0] == order[2] ? std::abs(std::sin(middle)) : std::abs(std::cos(middle));
+}
+
+namespace {
+double Violation(double a, const DofLimit& l) {
+  return a > l.upper ? a - l.upper : a < l.lower ? l.lower - a : 0.0;
+}
+}  // namespace
+
+Eigen::Vector3d ChooseEulerWithinLimits(const std::string& order, const Eigen::Vector3d& e,
+                                        const DofLimit* limits, const Eigen::Vector3d& hint,
+                                        int* branch, Eigen::Vector3d* shift) {
+  const double two_pi = 2 * M_PI;
+  const Eigen::Vector3d branches[2] = {e, OtherEulerBranch<double>(order, e)};
+  // Per angle, the 2π shift by (violation, distance to the hint); between the branches by
+  // (violation, distance to the hint modulo 2π, distance): the branches are different
+  // rotations of the chain's parts, the shifts are not.
+  Eigen::Vector3d best = e, best_shift = Eigen::Vector3d::Zero();
+  int best_branch = 0;
+  double best_v = 1e300, best_w = 1e300, best_d = 1e300;
+  for (int b = 0; b < 2; ++b) {
+    Eigen::Vector3d u, sh;
+    double v = 0, w = 0, d = 0;
+    for (int i = 0; i < 3; ++i) {
+      const double a = branches[b][i];
+      const double n0 = std::round((hint[i] - a) / two_pi);
+      double bv = 1e300, bd = 1e300;
+      for (double n = n0 - 1; n <= n0 + 1; ++n) {
+        const double c = a + two_pi * n;
+        const double cv = Violation(c, limits[i]), cd = std::abs(c - hint[i]);
+        if (cv < bv - 1e-12 || (cv <= bv + 1e-12 && cd < bd)) {
+          bv = cv;
+          bd = cd;
+          u[i] = c;
+          sh[i] = two_pi * n;
+        }
+      }
+      const double wrapped = std::abs(std::remainder(u[i] - hint[i], two_pi));
+      v += bv * bv;
+      w += wrapped * wrapped;
+      d += bd * bd;
+    }
+    const bool better_v = v < best_v - 1e-18, same_v = v <= best_v + 1e-18;
+    const bool better_w = w < best_w - 1e-18, same_w = w <= best_w + 1e-18;
+    if (better_v || (same_v && (better_w || (same_w && d < best_d)))) {
+      best_v = v;
+      best_w = w;
+      best_d = d;
+      best = u;
+      best_shift = sh;
+      best_branch = b;
+    }
+  }
+  if (branch) *branch = best_branch;
+  if (shift) *shift = best_shift;
+  return best;
+}
+
+Eigen::Vector3d EulerDofsWithinLimits(const Joint& j, const Eigen::Matrix3d& M,
+                                      const double* hint) {
+  const Eigen::Vector3d h =
+      hint ? Eigen::Vector3d(hint[0], hint[1], hint[2]) : Eigen::Vector3d::Zero();
+  double raw[3];
+  MotionToDofs(j, M, h.data(), raw);
+  Eigen::Vector3d e(raw[0], raw[1], raw[2]);
+  // At gimbal lock MotionToDofs already spread the free angle towards the hint; the other
+  // branch is then the same point, so only the 2π shifts are worth trying.
+  e = ChooseEulerWithinLimits(j.order, e, j.limits.data(), h);
+  for (int i = 0; i < 3; ++i) e[i] = std::clamp(e[i], j.limits[i].lower, j.limits[i].upper);
+  return e;
+}
+
+std::vector<ChainLink> MakeChain(const Skeleton& s, int segment) {
+  std::vector<ChainLink> chain;
+  for (int ji : s.Chain(segment)) {
+    const Joint& j = s.joints[ji];
+    ChainLink l;
+    l.type = j.type;
+    l.rest = j.rest_rotation.toRotationMatrix();
+    l.offset = j.offset;
+    l.axis = j.axis;
+    l.order = j.order;
+    chain.push_back(l);
+  }
+  return chain;
+}
+
+bool Usable(const Skeleton& s, const MarkerObservation& o) {
+  return o.marker >= 0 && o.marker < static_cast<int>(s.markers.size()) && o.corner >= -1 &&
+         o.corner <= 3 && o.weight > 0 && std::isfinite(o.weight) && o.x_in_world.allFinite();
+}
+
+int DistinctMarkers(const Skeleton& s, const FrameObservations& obs) {
+  std::set<int> m;
+  for (const auto& o : obs.markers)
+    if (Usable(s, o)) m.insert(o.marker);
+  return static_cast<int>(m.size());
+}
+
+double MedianDistance(const Skeleton& s, const Eigen::VectorXd& pose,
+                      const FrameObservations& obs) {
+  std::vector<Frame<double>> frames;
+  ForwardKinematics<double>(s, pose.data(), &frames);
+  std::vector<double> d;
+  for (const auto& o : obs.markers) {
+    if (!Usable(s, o)) continue;
+    const Marker& m = s.markers[o.marker];
+    d.push_back((frames[m.segment] * m.CornerInSegment(o.corner) - o.x_in_world).norm());
+  }
+  if (d.empty()) return 0;
+  std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+  return d[d.size() / 2];
+}
+
+ResidualStats ComputeResidualStats(const Skeleton& s, const Eigen::VectorXd& pose,
+                                   const FrameObservations& obs, double outlier_m) {
+  ResidualStats st;
+  std::vector<Frame<double>> frames;
+  ForwardKinematics<double>(s, pose.data(), &frames);
+  double sum = 0, inlier_sum = 0;
+  int inliers = 0;
+  std::set<int> inlier_markers;
+  for (const auto& o : obs.markers) {
+    if (!Usable(s, o)) continue;
+    const Marker& m = s.markers[o.marker];
+    const double d = (frames[m.segment] * m.CornerInSegment(o.corner) - o.x_in_world).norm();
+    ++st.observations;
+    sum += d * d;
+    st.max_m = std::max(st.max_m, d);
+    if (d > outlier_m) {
+      ++st.outliers;
+    } else {
+      ++inliers;
+      inlier_sum += d * d;
+      inlier_markers.insert(o.marker);
+    }
+  }
+  if (st.observations > 0) st.rms_m = std::sqrt(sum / st.observations);
+  if (inliers > 0) st.inlier_rms_m = std::sqrt(inlier_sum / inliers);
+  st.inlier_markers = static_cast<int>(inlier_markers.size());
+  return st;
+}
+
+std::string FlagReason(const ResidualStats& st, int min_markers, double flag_rms_m) {
+  if (st.inlier_markers < min_markers)
+    return "only " + std::to_string(st.inlier_markers) + " markers fit the model (" +
+           std::to_string(st.outliers) + " outlying observations; need " +
+           std::to_string(min_markers) + ")";
+  if (4 * st.outliers > st.observations)
+    return std::to_string(st.outliers) + " of " + std::to_string(st.observations) +
+           " observations are more than " + FormatDouble(3000 * flag_rms_m, 4) +
+           " mm from the model";
+  if (st.inlier_rms_m > flag_rms_m)
+    return "RMS marker residual " + FormatDouble(st.inlier_rms_m * 1000, 4) + " mm exceeds " +
+           FormatDouble(flag_rms_m * 1000, 4) + " mm";
+  return "";
+}
+
+void ClampToLimits(const Skeleton& s, Eigen::VectorXd* pose) {
+  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
+    const Joint& j = s.joints[ji];
+    const int o = s.dof_offset(static_cast<int>(ji));
+    for (int k = 0; k < RotationDofs(j.type); ++k)
+      (*pose)[o + k] = std::clamp((*pose)[o + k], j.limits[k].lower, j.limits[k].upper);
+  }
+}
+
+}  // namespace internal
+
+Eigen::VectorXd InitialPose(const Skeleton& s, const FrameObservations& obs) {
+  Eigen::VectorXd pose = Eigen::VectorXd::Zero(s.num_dofs());
+  if (s.joints.empty()) return pose;
+  internal::ClampToLimits(s, &pose);
+  std::vector<Frame<double>> frames;
+  ForwardKinematics<double>(s, pose.data(), &frames);
+  // Rest-pose model points (root at the origin) and their observations; root segment apart.
+  std::vector<Eigen::Vector3d> model_all, seen_all, model_root, seen_root;
+  for (const auto& o : obs.markers) {
+    if (!internal::Usable(s, o)) continue;
+    const Marker& m = s.markers[o.marker];
+    const Eigen::Vector3d x = frames[m.segment] * m.CornerInSegment(o.corner);
+    model_all.push_back(x);
+    seen_all.push_back(o.x_in_world);
+    if (m.segment == 0) {
+      model_root.push_back(x);
+      seen_root.push_back(o.x_in_world);
+    }
+  }
+  if (model_all.empty()) return pose;
+  auto to_matrix = [](const std::vector<Eigen::Vector3d>& v) {
+    Eigen::Matrix3Xd m(3, v.size());
+    for (size_t i = 0; i < v.size(); ++i) m.col(static_cast<Eigen::Index>(i)) = v[i];
+    return m;
+  };
+  // A rigid fit needs points that span a plane.
+  auto spans_plane = [](const Eigen::Matrix3Xd& m) {
+    if (m.cols() < 3) return false;
+    const Eigen::Matrix3Xd c = m.colwise() - m.rowwise().mean();
+    const Eigen::Vector3d sv = Eigen::JacobiSVD<Eigen::Matrix3Xd>(c).singularValues();
+    return sv[0] > 1e-9 && sv[1] > 1e-3 * sv[0];
+  };
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t;
+  const Eigen::Matrix3Xd mr = to_matrix(model_root), sr = to_matrix(seen_root);
+  const Eigen::Matrix3Xd ma = to_matrix(model_all), sa = to_matrix(seen_all);
+  if (spans_plane(mr) && spans_plane(sr)) {
+    const Eigen::Matrix4d T = Eigen::umeyama(mr, sr, false);
+    R = T.topLeftCorner<3, 3>();
+    t = T.topRightCorner<3, 1>();
+  } else if (spans_plane(ma) && spans_plane(sa)) {
+    const Eigen::Matrix4d T = Eigen::umeyama(ma, sa, false);
+    R = T.topLeftCorner<3, 3>();
+    t = T.topRightCorner<3, 1>();
+  } else {
+    t = sa.rowwise().mean() - ma.rowwise().mean();
+  }
+  // world_from_root was [Rrest·M0 | 0]; the fit maps it to [R·Rrest·M0 | t].
+  const Joint& root = s.joints[0];
+  const Eigen::Matrix3d Rrest = root.rest_rotation.toRotationMatrix();
+  const Eigen::Matrix3d M0 = JointMotion<double>(root, pose.data() + 3);
+  const Eigen::Matrix3d M = Rrest.transpose() * R * Rrest * M0;
+  const Eigen::Vector3d e = internal::EulerDofsWithinLimits(root, M, pose.data() + 3);
+  pose.head<3>() = t;
+  pose.segment<3>(3) = e;
+  return pose;
+}
+
+std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
+                                       const std::vector<FrameObservations>& frames,
+                                       IkSummary* summary) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<FrameResult> results;
+  results.reserve(frames.size());
+  Eigen::VectorXd last;
+  bool have_last = false;
+  long iterations = 0;
+  int solved = 0;
+  for (const auto& f : frames) {
+    // Before the first solved frame there is no previous pose to stay near.
+    FrameResult r = have_last ? solver.Solve(f, last, last)
+                              : solver.Solve(f, InitialPose(s, f), Eigen::VectorXd());
+    iterations += r.iterations;
+    if (!r.flagged) {
+      last = r.pose;
+      have_last = true;
+      ++solved;
+    }
+    results.push_back(std::move(r));
+  }
+  if (summary) {
+    summary->frames = static_cast<int>(frames.size());
+    summary->solved = solved;
+    summary->flagged = summary->frames - solved;
+    summary->total_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    summary->mean_iterations =
+        frames.empty() ? 0.0 : static_cast<double>(iterations) / frames.size();
+    summary->solver = solver.Name();
+  }
+  return results;
+}
+
+}  // namespace muybridge::ik

@@ -1,0 +1,657 @@
+// The Ceres IK solver: one ceres::Problem per solver, built once — parameter blocks, bounds,
+// manifolds, minimal-motion and limit terms — and per frame only the marker residual blocks
+// of tags whose observed corners changed are replaced (the others get new observations).
+#include <ceres/rotation.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+
+#include "muybridge/capture/io.h"
+#include "muybridge/ik/kinematics.h"
+#include "muybridge/ik/solver.h"
+#include "solver_internal.h"
+
+namespace muybridge::ik {
+namespace internal {
+
+// ---------------------------------------------------------------------------------------
+// Marker residual, analytic Jacobians.
+
+MarkerCost::MarkerCost(std::vector<ChainLink> chain, std::vector<Eigen::Vector3d> corners)
+    : chain_(std::move(chain)), corners_(std::move(corners)) {
+  set_num_residuals(static_cast<int>(3 * corners_.size()));
+  auto* sizes = mutable_parameter_block_sizes();
+  sizes->push_back(3);
+  for (const auto& l : chain_) sizes->push_back(ParameterBlockSize(l.type));
+  observed_.assign(corners_.size(), Eigen::Vector3d::Zero());
+  sqrt_weights_.assign(corners_.size(), 1.0);
+}
+
+void MarkerCost::SetObservations(const std::vector<Eigen::Vector3d>& x,
+                                 const std::vector<double>& w) {
+  for (size_t c = 0; c < corners_.size(); ++c) {
+    observed_[c] = x[c];
+    sqrt_weights_[c] = std::sqrt(w[c]);
+  }
+}
+
+namespace {
+Eigen::Matrix3d Skew(const Eigen::Vector3d& a) {
+  Eigen::Matrix3d m;
+  m << 0, -a.z(), a.y(), a.z(), 0, -a.x(), -a.y(), a.x(), 0;
+  return m;
+}
+
+struct ChainScratch {
+  std::vector<Eigen::Matrix3d> local, world_R, pre;  // pre: world_from_parent.R · rest
+  std::vector<Eigen::Vector3d> world_p;
+};
+}  // namespace
+
+bool MarkerCost::Evaluate(double const* const* p, double* residuals, double** jacobians) const {
+  thread_local ChainScratch sc;
+  const size_t n = chain_.size();
+  sc.local.resize(n);
+  sc.world_R.resize(n);
+  sc.pre.resize(n);
+  sc.world_p.resize(n);
+  for (size_t k = 0; k < n; ++k) {
+    sc.local[k] = LinkRotation<double>(chain_[k], p[k + 1]);
+    if (k == 0) {
+      sc.pre[0] = chain_[0].rest;
+      sc.world_R[0] = sc.local[0];
+      sc.world_p[0] = Eigen::Vector3d(p[0][0], p[0][1], p[0][2]);
+    } else {
+      sc.pre[k] = sc.world_R[k - 1] * chain_[k].rest;
+      sc.world_p[k] = sc.world_R[k - 1] * chain_[k].offset + sc.world_p[k - 1];
+      sc.world_R[k] = sc.world_R[k - 1] * sc.local[k];
+    }
+  }
+  const int rows = num_residuals();
+  for (size_t c = 0; c < corners_.size(); ++c) {
+    const double sw = sqrt_weights_[c];
+    const Eigen::Vector3d x = sc.world_R[n - 1] * corners_[c] + sc.world_p[n - 1];
+    for (int a = 0; a < 3; ++a) residuals[3 * c + a] = sw * (x[a] - observed_[c][a]);
+    if (!jacobians) continue;
+    const int row = static_cast<int>(3 * c);
+    if (jacobians[0]) {
+      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> J(jacobians[0], rows,
+                                                                              3);
+      J.middleRows<3>(row) = sw * Eigen::Matrix3d::Identity();
+    }
+    Eigen::Vector3d y = corners_[c];  // the corner in link k's frame
+    for (size_t kk = n; kk-- > 0;) {
+      const ChainLink& l = chain_[kk];
+      double* jac = jacobians[kk + 1];
+      if (jac) {
+        const int bs = ParameterBlockSize(l.type);
+        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> J(
+            jac, rows, bs);
+        if (l.type == JointType::kHinge) {
+          J.block<3, 1>(row, 0) = sw * (sc.world_R[kk] * l.axis.cross(y));
+        } else if (l.type == JointType::kSaddle) {
+          const double* a = p[kk + 1];
+          const Eigen::Matrix3d R1 = AxisRotation<double>(l.order[0], a[0]);
+          const Eigen::Matrix3d R2 = AxisRotation<double>(l.order[1], a[1]);
+          const Eigen::Vector3d e1 = Eigen::Vector3d::Unit(AxisIndex(l.order[0]));
+          const Eigen::Vector3d e2 = Eigen::Vector3d::Unit(AxisIndex(l.order[1]));
+          J.block<3, 1>(row, 0) = sw * (sc.pre[kk] * R1 * e1.cross(R2 * y));
+          J.block<3, 1>(row, 1) = sw * (sc.world_R[kk] * e2.cross(y));
+        } else {
+          // R(q)·y = y + 2w(v×y) + 2v×(v×y) for q = (v, w), stored x, y, z, w.
+          const double* q = p[kk + 1];
+          const Eigen::Vector3d v(q[0], q[1], q[2]);
+          const double w = q[3];
+          const Eigen::Matrix3d Sy = Skew(y);
+          Eigen::Matrix<double, 3, 4> D;
+          D.leftCols<3>() = -2 * w * Sy - 2 * Skew(v.cross(y)) - 2 * Skew(v) * Sy;
+          D.col(3) = 2 * v.cross(y);
+          J.block<3, 4>(row, 0) = sw * (sc.pre[kk] * D);
+        }
+      }
+      if (kk > 0) y = sc.local[kk] * y + l.offset;
+    }
+  }
+  return true;
+}
+
+ceres::DynamicAutoDiffCostFunction<MarkerResidualFunctor, kAutoDiffStride>* NewAutoDiffMarkerCost(
+    std::vector<ChainLink> chain, std::vector<Eigen::Vector3d> corners,
+    std::vector<Eigen::Vector3d> observed, std::vector<double> weights,
+    MarkerResidualFunctor** functor) {
+  auto* f = new MarkerResidualFunctor;
+  if (functor) *functor = f;
+  f->chain = std::move(chain);
+  f->corners = std::move(corners);
+  f->observed = std::move(observed);
+  for (double w : weights) f->sqrt_weights.push_back(std::sqrt(w));
+  auto* cost = new ceres::DynamicAutoDiffCostFunction<MarkerResidualFunctor, kAutoDiffStride>(f);
+  cost->AddParameterBlock(3);
+  for (const auto& l : f->chain) cost->AddParameterBlock(ParameterBlockSize(l.type));
+  cost->SetNumResiduals(static_cast<int>(3 * f->corners.size()));
+  return cost;
+}
+
+// ---------------------------------------------------------------------------------------
+// Minimal motion and limits.
+
+namespace {
+struct QuaternionMotion {
+  const double* prev;
+  double weight;
+  const double* scale;  // 1 or 0 (motion term off)
+  template <typename T>
+  bool operator()(const T* q, T* r) const {
+    const double w = weight * (scale ? *scale : 1.0);
+    const Eigen::Quaternion<T> qp{T(prev[3]), T(prev[0]), T(prev[1]), T(prev[2])};
+    const Eigen::Quaternion<T> d = qp.conjugate() * Eigen::Map<const Eigen::Quaternion<T>>(q);
+    const T wxyz[4] = {d.w(), d.x(), d.y(), d.z()};  // Ceres' own order
+    T aa[3];
+    ceres::QuaternionToAngleAxis(wxyz, aa);  // the shorter way round
+    for (int i = 0; i < 3; ++i) r[i] = w * aa[i];
+    return true;
+  }
+};
+
+class LinearMotionCost : public ceres::CostFunction {
+ public:
+  LinearMotionCost(int n, const double* prev, double weight, const double* scale)
+      : n_(n), prev_(prev), weight_(weight), scale_(scale) {
+    set_num_residuals(n);
+    mutable_parameter_block_sizes()->push_back(n);
+  }
+  bool Evaluate(double const* const* p, double* r, double** jacobians) const override {
+    const double w = weight_ * (scale_ ? *scale_ : 1.0);
+    for (int i = 0; i < n_; ++i) r[i] = w * (p[0][i] - prev_[i]);
+    if (jacobians && jacobians[0])
+      for (int i = 0; i < n_; ++i)
+        for (int j = 0; j < n_; ++j) jacobians[0][i * n_ + j] = i == j ? w : 0.0;
+    return true;
+  }
+
+ private:
+  int n_;
+  const double* prev_;
+  double weight_;
+  const double* scale_;
+};
+}  // namespace
+
+ceres::CostFunction* NewQuaternionMotionCost(const double* q_prev, double weight,
+                                             const double* scale) {
+  return new ceres::AutoDiffCostFunction<QuaternionMotion, 3, 4>(
+      new QuaternionMotion{q_prev, weight, scale});
+}
+
+ceres::CostFunction* NewLinearMotionCost(int n, const double* x_prev, double weight,
+                                         const double* scale) {
+  return new LinearMotionCost(n, x_prev, weight, scale);
+}
+
+EulerLimitCost::EulerLimitCost(std::string order, std::vector<DofLimit> limits, const double* hint,
+                               double weight)
+    : order_(std::move(order)), limits_(std::move(limits)), hint_(hint), weight_(weight) {}
+
+bool EulerLimitCost::Evaluate(double const* const* p, double* r, double** jacobians) const {
+  for (int i = 0; i < 3; ++i) r[i] = 0;
+  if (jacobians && jacobians[0]) std::fill(jacobians[0], jacobians[0] + 12, 0.0);
+  const Eigen::Map<const Eigen::Quaterniond> q(p[0]);
+  const Eigen::Vector3d e = EulerPrimary<double>(order_, q.toRotationMatrix());
+  if (GimbalDistance(order_, e[1]) < 1e-6) return true;
+  int branch = 0;
+  Eigen::Vector3d shift;
+  const Eigen::Vector3d c = ChooseEulerWithinLimits(
+      order_, e, limits_.data(), Eigen::Vector3d(hint_[0], hint_[1], hint_[2]), &branch, &shift);
+  double bound[3];
+  bool active[3], any = false;
+  for (int i = 0; i < 3; ++i) {
+    active[i] = c[i] > limits_[i].upper || c[i] < limits_[i].lower;
+    bound[i] = c[i] > limits_[i].upper ? limits_[i].upper : limits_[i].lower;
+    if (active[i]) r[i] = weight_ * (c[i] - bound[i]);
+    any = any || active[i];
+  }
+  if (!any || !jacobians || !jacobians[0]) return true;
+  using J = ceres::Jet<double, 4>;
+  Eigen::Quaternion<J> qj;
+  for (int i = 0; i < 4; ++i) qj.coeffs()[i] = J(p[0][i], i);
+  Eigen::Matrix<J, 3, 1> ej = EulerPrimary<J>(order_, qj.toRotationMatrix());
+  if (branch == 1) ej = OtherEulerBranch<J>(order_, ej);
+  for (int i = 0; i < 3; ++i) {
+    if (!active[i]) continue;
+    const J ri = weight_ * (ej[i] + shift[i] - bound[i]);
+    for (int k = 0; k < 4; ++k) jacobians[0][4 * i + k] = ri.v[k];
+  }
+  return true;
+}
+
+// ---------------------------------------------------------------------------------------
+// The solver.
+
+namespace {
+
+class CeresPoseSolver : public PoseSolver {
+ public:
+  CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool autodiff);
+  CeresPoseSolver(const CeresPoseSolver&) = delete;  // Ceres holds pointers into it
+  CeresPoseSolver& operator=(const CeresPoseSolver&) = delete;
+  FrameResult Solve(const FrameObservations& obs, const Eigen::VectorXd& initial,
+                    const Eigen::VectorXd& previous) override;
+  std::string Name() const override { return "ceres"; }
+
+ private:
+  void LoadPose(const Eigen::VectorXd& pose, double* blocks) const;
+  Eigen::VectorXd StorePose(const Eigen::VectorXd& hint) const;
+  void UpdateMarkerBlocks(const FrameObservations& obs);
+  // Every tag's Cauchy loss at scale_m·sqrt(its corners).
+  void SetLossScale(double scale_m);
+  // Solves with the hinge and saddle bounds handled by an active set (below); returns the
+  // iterations of all its solves, `summary` is the last one's.
+  int SolveBounded(const ceres::Solver::Options& options, ceres::Solver::Summary* summary);
+  bool AtBound(int i) const;
+  void ApplyFixed();
+  void ReleaseFixed();
+  // Fixes exactly the bounded DOFs at a bound whose cost gradient points out of it; true
+  // when that changed the set.
+  bool FixFromGradient();
+
+  struct TagBlock {
+    ceres::ResidualBlockId id = nullptr;
+    MarkerCost* cost = nullptr;                  // analytic (owned by the problem)
+    MarkerResidualFunctor* functor = nullptr;    // autodiff (owned by its cost function)
+    ceres::LossFunctionWrapper* loss = nullptr;  // owned by the problem
+    std::vector<int> corners;
+  };
+  // One hinge or saddle angle with its limits. Ceres projects steps onto the bounds, but a
+  // Levenberg-Marquardt step that runs into an active bound is clipped, its predicted
+  // decrease is wrong and the trust region shrinks until nothing moves (measured here: 50
+  // iterations without converging for a knee held at its limit). So a DOF that lands on
+  // its bound is held there (constant block, or a SubsetManifold for one saddle angle) and
+  // the rest is solved again; it is released when the gradient points back inside.
+  struct Bounded {
+    double* block;
+    int joint, k, size, gradient_index;
+    double lower, upper;
+  };
+  class BoundHit : public ceres::IterationCallback {
+   public:
+    explicit BoundHit(const CeresPoseSolver* s) : s_(s) {}
+    ceres::CallbackReturnType operator()(const ceres::IterationSummary& it) override {
+      if (it.iteration == 0) return ceres::SOLVER_CONTINUE;
+      for (size_t i = 0; i < s_->bounded_.size(); ++i)
+        if (!s_->fixed_[i] && s_->AtBound(static_cast<int>(i)))
+          return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+      return ceres::SOLVER_CONTINUE;
+    }
+
+   private:
+    const CeresPoseSolver* s_;
+  };
+  struct Seen {  // one frame's observations of one marker
+    std::vector<int> corners;
+    std::vector<Eigen::Vector3d> x;
+    std::vector<double> w;
+  };
+
+  const Skeleton& s_;
+  IkOptions opt_;
+  bool autodiff_;
+  std::vector<int> block_offset_;      // per joint, into params_ / prev_
+  std::vector<double> params_, prev_;  // [root t (3), each joint's block]
+  std::vector<double> hints_;          // 3 per joint: previous Euler DOFs
+  double motion_on_ = 1;               // 0: this frame has no previous pose
+  std::vector<std::unique_ptr<ceres::Manifold>>
+      manifolds_;  // outlive the problem (not owned by it)
+  std::unique_ptr<ceres::Problem> problem_;
+  std::vector<std::vector<double*>> marker_blocks_;
+  std::vector<std::vector<ChainLink>> marker_chain_;
+  std::vector<TagBlock> tags_;
+  std::vector<Seen> seen_;
+  ceres::Solver::Options solver_options_;
+  ceres::Solver::Options stage_options_;  // the graduated first stages: looser
+  std::vector<Bounded> bounded_;
+  std::vector<char> fixed_;
+  std::vector<double*> bounded_blocks_;                         // for Problem::Evaluate's gradient
+  std::vector<std::array<ceres::Manifold*, 2>> saddle_subset_;  // per joint: angle 0 / 1 held
+  BoundHit bound_hit_{this};
+};
+
+CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool autodiff)
+    : s_(s), opt_(o), autodiff_(autodiff) {
+  std::string err;
+  if (!o.IsValid(&err)) throw Error("ik solver: " + err);
+  s.Validate("ik solver skeleton '" + s.name + "'");
+  int size = 3;
+  for (const auto& j : s.joints) {
+    block_offset_.push_back(size);
+    size += ParameterBlockSize(j.type);
+  }
+  params_.assign(size, 0.0);  // never resized: Ceres holds pointers into it
+  prev_.assign(size, 0.0);
+  hints_.assign(3 * s.joints.size(), 0.0);
+  saddle_subset_.assign(s.joints.size(), {nullptr, nullptr});
+  for (size_t ji = 0; ji < s.joints.size(); ++ji)
+    if (IsQuaternionJoint(s.joints[ji].type))
+      params_[block_offset_[ji] + 3] = prev_[block_offset_[ji] + 3] = 1;
+
+  ceres::Problem::Options po;
+  po.enable_fast_removal = true;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_ = std::make_unique<ceres::Problem>(po);
+  problem_->AddParameterBlock(params_.data(), 3);
+  const double w = opt_.motion_weight;
+  if (w > 0 && opt_.translation_motion_scale > 0)
+    problem_->AddResidualBlock(
+        NewLinearMotionCost(3, prev_.data(), w * opt_.translation_motion_scale, &motion_on_),
+        nullptr, params_.data());
+  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
+    const Joint& j = s.joints[ji];
+    double* b = params_.data() + block_offset_[ji];
+    const double* pb = prev_.data() + block_offset_[ji];
+    const int bs = ParameterBlockSize(j.type);
+    if (IsQuaternionJoint(j.type)) {
+      manifolds_.push_back(std::make_unique<ceres::EigenQuaternionManifold>());
+      problem_->AddParameterBlock(b, 4, manifolds_.back().get());
+      if (w > 0)
+        problem_->AddResidualBlock(NewQuaternionMotionCost(pb, w, &motion_on_), nullptr, b);
+      bool limited = false;
+      for (const auto& l : j.limits) limited = limited || l.upper - l.lower < 2 * M_PI - 1e-9;
+      if (limited)
+        problem_->AddResidualBlock(
+            new EulerLimitCost(j.order, j.limits, hints_.data() + 3 * ji, kLimitPenaltyWeight),
+            nullptr, b);
+    } else {
+      problem_->AddParameterBlock(b, bs);
+      const int gradient_index = bounded_.empty() ? 0 : bounded_.back().gradient_index + 1;
+      for (int k = 0; k < bs; ++k) {
+        problem_->SetParameterLowerBound(b, k, j.limits[k].lower);
+        problem_->SetParameterUpperBound(b, k, j.limits[k].upper);
+        bounded_.push_back({b, static_cast<int>(ji), k, bs, gradient_index + k, j.limits[k].lower,
+                            j.limits[k].upper});
+      }
+      bounded_blocks_.push_back(b);
+      if (bs == 2) {
+        manifolds_.push_back(std::make_unique<ceres::SubsetManifold>(2, std::vector<int>{0}));
+        saddle_subset_[ji][0] = manifolds_.back().get();
+        manifolds_.push_back(std::make_unique<ceres::SubsetManifold>(2, std::vector<int>{1}));
+        saddle_subset_[ji][1] = manifolds_.back().get();
+      }
+      if (w > 0)
+        problem_->AddResidualBlock(NewLinearMotionCost(bs, pb, w, &motion_on_), nullptr, b);
+    }
+  }
+  for (const auto& m : s.markers) {
+    std::vector<double*> blocks{params_.data()};
+    for (int ji : s.Chain(m.segment)) blocks.push_back(params_.data() + block_offset_[ji]);
+    marker_blocks_.push_back(blocks);
+    marker_chain_.push_back(MakeChain(s, m.segment));
+  }
+  tags_.resize(s.markers.size());
+  seen_.resize(s.markers.size());
+
+  solver_options_.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+  solver_options_.max_num_iterations = opt_.max_iterations;
+  solver_options_.num_threads = opt_.num_threads;
+  solver_options_.logging_type = ceres::SILENT;
+  solver_options_.minimizer_progress_to_stdout = false;
+  solver_options_.function_tolerance = 1e-10;
+  solver_options_.gradient_tolerance = 1e-12;
+  solver_options_.parameter_tolerance = 1e-10;
+  fixed_.assign(bounded_.size(), 0);
+  if (!bounded_.empty()) {
+    solver_options_.callbacks.push_back(&bound_hit_);
+    solver_options_.update_state_every_iteration = true;  // the callback reads the DOFs
+  }
+  stage_options_ = solver_options_;
+  stage_options_.max_num_iterations = std::min(opt_.max_iterations, 30);
+  stage_options_.function_tolerance = 1e-5;
+  stage_options_.parameter_tolerance = 1e-6;
+}
+
+void CeresPoseSolver::LoadPose(const Eigen::VectorXd& pose, double* blocks) const {
+  for (int i = 0; i < 3; ++i) blocks[i] = pose[i];
+  for (size_t ji = 0; ji < s_.joints.size(); ++ji) {
+    const Joint& j = s_.joints[ji];
+    const double* dofs = pose.data() + s_.dof_offset(static_cast<int>(ji));
+    double* b = blocks + block_offset_[ji];
+    if (IsQuaternionJoint(j.type)) {
+      Eigen::Map<Eigen::Quaterniond> q(b);
+      q = Eigen::Quaterniond(JointMotion<double>(j, dofs)).normalized();
+    } else {
+      for (int k = 0; k < RotationDofs(j.type); ++k)
+        b[k] = std::clamp(dofs[k], j.limits[k].lower, j.limits[k].upper);
+    }
+  }
+}
+
+Eigen::VectorXd CeresPoseSolver::StorePose(const Eigen::VectorXd& hint) const {
+  Eigen::VectorXd pose(s_.num_dofs());
+  for (int i = 0; i < 3; ++i) pose[i] = params_[i];
+  for (size_t ji = 0; ji < s_.joints.size(); ++ji) {
+    const Joint& j = s_.joints[ji];
+    const int o = s_.dof_offset(static_cast<int>(ji));
+    const double* b = params_.data() + block_offset_[ji];
+    if (IsQuaternionJoint(j.type)) {
+      const Eigen::Matrix3d M =
+          Eigen::Map<const Eigen::Quaterniond>(b).normalized().toRotationMatrix();
+      pose.segment<3>(o) = EulerDofsWithinLimits(j, M, hint.data() + o);
+    } else {
+      for (int k = 0; k < RotationDofs(j.type); ++k)
+        pose[o + k] = std::clamp(b[k], j.limits[k].lower, j.limits[k].upper);
+    }
+  }
+  return pose;
+}
+
+void CeresPoseSolver::UpdateMarkerBlocks(const FrameObservations& obs) {
+  for (auto& v : seen_) {
+    v.corners.clear();
+    v.x.clear();
+    v.w.clear();
+  }
+  for (const auto& o : obs.markers) {
+    if (!Usable(s_, o)) continue;
+    Seen& v = seen_[o.marker];
+    v.corners.push_back(o.corner);
+    v.x.push_back(o.x_in_world);
+    v.w.push_back(o.weight);
+  }
+  for (size_t m = 0; m < s_.markers.size(); ++m) {
+    TagBlock& t = tags_[m];
+    const Seen& v = seen_[m];
+    if (t.id && t.corners == v.corners) {
+      if (t.cost) t.cost->SetObservations(v.x, v.w);
+      if (t.functor) {
+        t.functor->observed = v.x;
+        for (size_t c = 0; c < v.w.size(); ++c) t.functor->sqrt_weights[c] = std::sqrt(v.w[c]);
+      }
+      continue;
+    }
+    if (t.id) {
+      problem_->RemoveResidualBlock(t.id);
+      t = TagBlock{};
+    }
+    if (v.corners.empty()) continue;
+    std::vector<Eigen::Vector3d> corners;
+    for (int c : v.corners) corners.push_back(s_.markers[m].CornerInSegment(c));
+    ceres::CostFunction* cost;
+    if (autodiff_) {
+      cost = NewAutoDiffMarkerCost(marker_chain_[m], corners, v.x, v.w, &t.functor);
+    } else {
+      t.cost = new MarkerCost(marker_chain_[m], corners);
+      t.cost->SetObservations(v.x, v.w);
+      cost = t.cost;
+    }
+    // A whole tag displaced by d costs like one corner displaced by d (solver.h).
+    t.loss = new ceres::LossFunctionWrapper(
+        new ceres::CauchyLoss(opt_.robust_scale_m * std::sqrt(static_cast<double>(corners.size()))),
+        ceres::TAKE_OWNERSHIP);
+    t.id = problem_->AddResidualBlock(cost, t.loss, marker_blocks_[m]);
+    t.corners = v.corners;
+  }
+}
+
+void CeresPoseSolver::SetLossScale(double scale_m) {
+  for (TagBlock& t : tags_)
+    if (t.loss)
+      t.loss->Reset(
+          new ceres::CauchyLoss(scale_m * std::sqrt(static_cast<double>(t.corners.size()))),
+          ceres::TAKE_OWNERSHIP);
+}
+
+bool CeresPoseSolver::AtBound(int i) const {
+  const Bounded& b = bounded_[i];
+  const double x = b.block[b.k];
+  return x <= b.lower || x >= b.upper;
+}
+
+void CeresPoseSolver::ApplyFixed() {
+  for (size_t i = 0; i < bounded_.size();) {
+    const Bounded& b = bounded_[i];
+    const bool f0 = fixed_[i], f1 = b.size == 2 && fixed_[i + 1];
+    if (f0 && (b.size == 1 || f1)) {
+      problem_->SetParameterBlockConstant(b.block);
+    } else if (f0 || f1) {
+      problem_->SetManifold(b.block, saddle_subset_[b.joint][f0 ? 0 : 1]);
+    }
+    i += b.size;
+  }
+}
+
+void CeresPoseSolver::ReleaseFixed() {
+  for (size_t i = 0; i < bounded_.size(); i += bounded_[i].size) {
+    double* block = bounded_[i].block;
+    if (problem_->IsParameterBlockConstant(block)) problem_->SetParameterBlockVariable(block);
+    if (bounded_[i].size == 2 && problem_->HasManifold(block))
+      problem_->SetManifold(block, nullptr);
+  }
+}
+
+bool CeresPoseSolver::FixFromGradient() {
+  bool any = false;
+  for (size_t i = 0; i < bounded_.size(); ++i) any = any || AtBound(static_cast<int>(i));
+  if (!any) {
+    bool changed = false;
+    for (auto& f : fixed_) changed = changed || f, f = 0;
+    return changed;
+  }
+  ceres::Problem::EvaluateOptions eo;
+  eo.parameter_blocks = bounded_blocks_;
+  std::vector<double> g;
+  double cost;
+  problem_->Evaluate(eo, &cost, nullptr, &g, nullptr);
+  bool changed = false;
+  for (size_t i = 0; i < bounded_.size(); ++i) {
+    const Bounded& b = bounded_[i];
+    const double x = b.block[b.k], gi = g[b.gradient_index];
+    const char f = (x <= b.lower && gi > 0) || (x >= b.upper && gi < 0);
+    changed = changed || f != fixed_[i];
+    fixed_[i] = f;
+  }
+  return changed;
+}
+
+int CeresPoseSolver::SolveBounded(const ceres::Solver::Options& options,
+                                  ceres::Solver::Summary* summary) {
+  constexpr int kMaxRounds = 4;
+  int iterations = 0;
+  std::fill(fixed_.begin(), fixed_.end(), 0);
+  if (!bounded_.empty()) FixFromGradient();
+  for (int round = 0;; ++round) {
+    ApplyFixed();
+    ceres::Solve(options, problem_.get(), summary);
+    iterations += summary->num_successful_steps + summary->num_unsuccessful_steps;
+    ReleaseFixed();
+    if (round == kMaxRounds) break;
+    if (summary->termination_type == ceres::USER_SUCCESS) {  // a free DOF reached its bound
+      for (size_t i = 0; i < bounded_.size(); ++i)
+        fixed_[i] = fixed_[i] || AtBound(static_cast<int>(i));
+      continue;
+    }
+    if (!FixFromGradient()) break;  // the held DOFs still press on their bounds
+  }
+  return iterations;
+}
+
+FrameResult CeresPoseSolver::Solve(const FrameObservations& obs, const Eigen::VectorXd& initial,
+                                   const Eigen::VectorXd& previous) {
+  const int n = s_.num_dofs();
+  if (initial.size() != n || (previous.size() != n && previous.size() != 0))
+    throw Error("ik solver: a warm-start pose has " + std::to_string(initial.size()) + "/" +
+                std::to_string(previous.size()) + " values, the skeleton has " + std::to_string(n) +
+                " DOFs");
+  FrameResult r;
+  r.frame = obs.frame;
+  const double outlier_m = 3 * opt_.flag_rms_m;
+  const int markers = DistinctMarkers(s_, obs);
+  if (markers < opt_.min_markers) {
+    const ResidualStats st = ComputeResidualStats(s_, initial, obs, outlier_m);
+    r.pose = initial;
+    r.flagged = true;
+    r.flag_reason = "too few markers (" + std::to_string(markers) + " < " +
+                    std::to_string(opt_.min_markers) + ")";
+    r.rms_m = st.rms_m;
+    r.max_m = st.max_m;
+    r.outliers = st.outliers;
+    return r;
+  }
+  const Eigen::VectorXd& hint = previous.size() == n ? previous : initial;
+  motion_on_ = previous.size() == n ? 1.0 : 0.0;
+  LoadPose(initial, params_.data());
+  LoadPose(hint, prev_.data());
+  for (size_t ji = 0; ji < s_.joints.size(); ++ji)
+    if (IsQuaternionJoint(s_.joints[ji].type))
+      for (int k = 0; k < 3; ++k)
+        hints_[3 * ji + k] = hint[s_.dof_offset(static_cast<int>(ji)) + k];
+  UpdateMarkerBlocks(obs);
+
+  // Far from the observations every residual sits in the Cauchy loss's flat tail, where
+  // Levenberg-Marquardt crawls and falls into poor minima: then first solve, loosely, with
+  // the scale halving from half the warm start's median corner distance (a whole wrong tag
+  // does not move the median) down to 2·robust_scale_m, then at robust_scale_m.
+  const double median = MedianDistance(s_, initial, obs);
+  ceres::Solver::Summary summary;
+  r.iterations = 0;
+  if (median > 3 * opt_.robust_scale_m) {
+    for (double scale = median / 2; scale > 2 * opt_.robust_scale_m; scale /= 2) {
+      SetLossScale(scale);
+      r.iterations += SolveBounded(stage_options_, &summary);
+    }
+    SetLossScale(opt_.robust_scale_m);
+  }
+  r.iterations += SolveBounded(solver_options_, &summary);
+  r.cost = summary.final_cost;
+  r.pose = StorePose(hint);
+  const ResidualStats st = ComputeResidualStats(s_, r.pose, obs, outlier_m);
+  r.rms_m = st.rms_m;
+  r.max_m = st.max_m;
+  r.outliers = st.outliers;
+  if (summary.termination_type == ceres::NO_CONVERGENCE) {
+    r.flag_reason = "no convergence in " + std::to_string(r.iterations) + " iterations";
+  } else if (summary.termination_type != ceres::CONVERGENCE &&
+             summary.termination_type != ceres::USER_SUCCESS) {
+    r.flag_reason = "solver failed: " + summary.message;
+  } else {
+    r.flag_reason = FlagReason(st, opt_.min_markers, opt_.flag_rms_m);
+  }
+  if (!r.flag_reason.empty()) {
+    r.flagged = true;
+    r.pose = initial;
+  }
+  return r;
+}
+
+}  // namespace
+
+std::unique_ptr<PoseSolver> MakeCeresSolverWithAutoDiff(const Skeleton& s,
+                                                        const IkOptions& options) {
+  return std::make_unique<CeresPoseSolver>(s, options, true);
+}
+
+}  // namespace internal
+
+std::unique_ptr<PoseSolver> MakeCeresSolver(const Skeleton& s, const IkOptions& options) {
+  return std::make_unique<internal::CeresPoseSolver>(s, options, false);
+}
+
+}  // namespace muybridge::ik

@@ -1,0 +1,214 @@
+// Internals of the IK solvers (solver.cc, solver_ceres.cc, gradient_descent.cc), exposed to
+// ik/tests only: the Ceres cost functions, Euler extraction with limits, residual figures.
+#pragma once
+
+#include <ceres/ceres.h>
+#include <ceres/jet.h>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <array>
+#include <cmath>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "muybridge/ik/kinematics.h"
+#include "muybridge/ik/skeleton.h"
+#include "muybridge/ik/solver.h"
+
+namespace muybridge::ik::internal {
+
+inline int AxisIndex(char c) { return c == 'x' ? 0 : c == 'y' ? 1 : 2; }
+
+// Size of a joint's parameter block in the Ceres problem: the free root's rotation and a
+// socket are unit quaternions stored x, y, z, w (Eigen's order, ceres::EigenQuaternionManifold);
+// a saddle has its 2 angles, a hinge its angle (radians).
+inline int ParameterBlockSize(JointType t) {
+  return t == JointType::kHinge ? 1 : t == JointType::kSaddle ? 2 : 4;
+}
+inline bool IsQuaternionJoint(JointType t) {
+  return t == JointType::kFree || t == JointType::kSocket;
+}
+
+// Euler angles of R for a 3-letter order on the "primary" branch: for a Cardan order the
+// middle angle in [-pi/2, pi/2], for a proper one in [0, pi]. The other branch is
+// OtherEulerBranch(). Templated so that Jets flow through (not at gimbal lock).
+template <typename T>
+Eigen::Matrix<T, 3, 1> EulerPrimary(const std::string& order, const Mat3<T>& R) {
+  using std::acos;
+  using std::asin;
+  using std::atan2;
+  const int i = AxisIndex(order[0]), j = AxisIndex(order[1]), k = AxisIndex(order[2]);
+  const bool cyclic = j == (i + 1) % 3;
+  const double s = cyclic ? 1.0 : -1.0;
+  Eigen::Matrix<T, 3, 1> e;
+  if (i != k) {
+    T sb = s * R(i, k);
+    if (sb > T(1.0)) sb = T(1.0);
+    if (sb < T(-1.0)) sb = T(-1.0);
+    e[0] = atan2(-s * R(j, k), R(k, k));
+    e[1] = asin(sb);
+    e[2] = atan2(-s * R(i, j), R(i, i));
+  } else {
+    const int m = 3 - i - j;
+    T cb = R(i, i);
+    if (cb > T(1.0)) cb = T(1.0);
+    if (cb < T(-1.0)) cb = T(-1.0);
+    e[0] = atan2(R(j, i), -s * R(m, i));
+    e[1] = acos(cb);
+    e[2] = atan2(R(i, j), s * R(i, m));
+  }
+  return e;
+}
+
+// The other Euler solution of the same rotation.
+template <typename T>
+Eigen::Matrix<T, 3, 1> OtherEulerBranch(const std::string& order, const Eigen::Matrix<T, 3, 1>& e) {
+  const T pi(M_PI);
+  if (order[0] == order[2]) return {e[0] + pi, -e[1], e[2] + pi};
+  return {e[0] + pi, pi - e[1], e[2] + pi};
+}
+
+// How far the middle angle is from gimbal lock (|cos| for Cardan, |sin| for proper orders).
+double GimbalDistance(const std::string& order, double middle_angle);
+
+// Among the representations of one rotation's Euler angles `e` and its other branch, each
+// angle shifted by a multiple of 2π: the one inside `limits` (or violating them least, in
+// the sum of squares), closest to `hint` (modulo 2π between the two branches). Returns the branch
+// (0: `e`, 1: the other) and the 2π shifts through `branch`/`shift` when not null.
+Eigen::Vector3d ChooseEulerWithinLimits(const std::string& order, const Eigen::Vector3d& e,
+                                        const DofLimit* limits, const Eigen::Vector3d& hint,
+                                        int* branch = nullptr, Eigen::Vector3d* shift = nullptr);
+
+// The Euler DOFs of a socket or free-root motion rotation M: MotionToDofs unwrapped towards
+// `hint`, then the representation within the limits closest to it, then clamped into the
+// limits (so the result never breaks one).
+Eigen::Vector3d EulerDofsWithinLimits(const Joint& j, const Eigen::Matrix3d& M, const double* hint);
+
+// One link of a chain root→segment as the marker cost sees it.
+struct ChainLink {
+  JointType type = JointType::kSocket;
+  Eigen::Matrix3d rest = Eigen::Matrix3d::Identity();  // rest_rotation
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();    // in the parent's link frame (not root)
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitX();     // hinge
+  std::string order;                                   // saddle
+};
+std::vector<ChainLink> MakeChain(const Skeleton& s, int segment);
+
+// The local rotation Rrest·M of a chain link from its parameter block (any scalar).
+template <typename T>
+Mat3<T> LinkRotation(const ChainLink& l, const T* p) {
+  Mat3<T> M;
+  if (l.type == JointType::kHinge) {
+    M = HingeRotation<T>(l.axis, p[0]);
+  } else if (l.type == JointType::kSaddle) {
+    M = AxisRotation<T>(l.order[0], p[0]) * AxisRotation<T>(l.order[1], p[1]);
+  } else {
+    M = Eigen::Map<const Eigen::Quaternion<T>>(p).toRotationMatrix();
+  }
+  return l.rest.cast<T>() * M;
+}
+
+// Residual block of one observed tag: 3 residuals per observed corner,
+//   sqrt(weight)·(world_from_segment · corner_in_segment − x_observed),
+// over the parameter blocks of the chain root→segment only:
+//   [root translation (3), root rotation (4), then each later joint's block].
+// Jacobians are analytic (checked with ceres::GradientChecker in the tests).
+class MarkerCost : public ceres::CostFunction {
+ public:
+  MarkerCost(std::vector<ChainLink> chain, std::vector<Eigen::Vector3d> corners_in_segment);
+  // Observations for the corners given at construction, same order.
+  void SetObservations(const std::vector<Eigen::Vector3d>& x_in_world,
+                       const std::vector<double>& weights);
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+
+ private:
+  std::vector<ChainLink> chain_;
+  std::vector<Eigen::Vector3d> corners_;
+  std::vector<Eigen::Vector3d> observed_;
+  std::vector<double> sqrt_weights_;
+};
+
+// The same residual by automatic differentiation (ceres::DynamicAutoDiffCostFunction), for
+// comparison in tests and benchmarks. `functor` (when not null) receives the functor, owned by
+// the cost function, so that its observations can be changed.
+struct MarkerResidualFunctor {
+  std::vector<ChainLink> chain;
+  std::vector<Eigen::Vector3d> corners;
+  std::vector<Eigen::Vector3d> observed;
+  std::vector<double> sqrt_weights;
+  template <typename T>
+  bool operator()(T const* const* p, T* r) const {
+    Mat3<T> R = LinkRotation<T>(chain[0], p[1]);
+    Vec3<T> t(p[0][0], p[0][1], p[0][2]);
+    for (size_t k = 1; k < chain.size(); ++k) {
+      t = t + R * chain[k].offset.cast<T>();
+      R = R * LinkRotation<T>(chain[k], p[k + 1]);
+    }
+    for (size_t c = 0; c < corners.size(); ++c) {
+      const Vec3<T> x = R * corners[c].cast<T>() + t;
+      for (int a = 0; a < 3; ++a) r[3 * c + a] = sqrt_weights[c] * (x[a] - observed[c][a]);
+    }
+    return true;
+  }
+};
+constexpr int kAutoDiffStride = 16;
+ceres::DynamicAutoDiffCostFunction<MarkerResidualFunctor, kAutoDiffStride>* NewAutoDiffMarkerCost(
+    std::vector<ChainLink> chain, std::vector<Eigen::Vector3d> corners,
+    std::vector<Eigen::Vector3d> observed, std::vector<double> weights,
+    MarkerResidualFunctor** functor = nullptr);
+
+// Minimal motion on SO(3): weight · rotation vector of q_prev⁻¹·q (quaternions x, y, z, w).
+// `q_prev` and `scale` (a factor on the weight, when not null) are read at every evaluation.
+ceres::CostFunction* NewQuaternionMotionCost(const double* q_prev, double weight,
+                                             const double* scale = nullptr);
+// Minimal motion on N plain parameters: weight · (x − x_prev).
+ceres::CostFunction* NewLinearMotionCost(int n, const double* x_prev, double weight,
+                                         const double* scale = nullptr);
+
+// Soft Euler limits of a quaternion joint: per angle of the joint's order,
+//   weight · (distance of the angle outside [lower, upper]),
+// zero inside the limits, for the representation chosen by ChooseEulerWithinLimits with
+// `hint` (3 angles, read at every evaluation). Zero (and flat) at gimbal lock.
+class EulerLimitCost : public ceres::SizedCostFunction<3, 4> {
+ public:
+  EulerLimitCost(std::string order, std::vector<DofLimit> limits, const double* hint,
+                 double weight);
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+
+ private:
+  std::string order_;
+  std::vector<DofLimit> limits_;
+  const double* hint_;
+  double weight_;
+};
+constexpr double kLimitPenaltyWeight = 10.0;  // per radian outside a socket limit
+
+// Residual figures of a pose against one frame's observations.
+struct ResidualStats {
+  double rms_m = 0, max_m = 0;  // all usable observations
+  double inlier_rms_m = 0;      // those within outlier_m
+  int observations = 0, outliers = 0;
+  int inlier_markers = 0;  // distinct markers with an inlier observation
+};
+// Usable observations: a known marker, corner -1..3, weight > 0, finite position.
+bool Usable(const Skeleton& s, const MarkerObservation& o);
+int DistinctMarkers(const Skeleton& s, const FrameObservations& obs);
+// The median distance of the usable observations from the model at `pose` (0 if none).
+double MedianDistance(const Skeleton& s, const Eigen::VectorXd& pose, const FrameObservations& obs);
+ResidualStats ComputeResidualStats(const Skeleton& s, const Eigen::VectorXd& pose,
+                                   const FrameObservations& obs, double outlier_m);
+// Empty when the frame passes: enough inlier markers, at most a quarter of the observations
+// outlying, and an inlier RMS of at most flag_rms_m.
+std::string FlagReason(const ResidualStats& st, int min_markers, double flag_rms_m);
+// Every rotational DOF clamped into its limits.
+void ClampToLimits(const Skeleton& s, Eigen::VectorXd* pose);
+
+// The Ceres solver with the automatic-differentiation marker cost (for the benchmark).
+std::unique_ptr<PoseSolver> MakeCeresSolverWithAutoDiff(const Skeleton& s,
+                                                        const IkOptions& options);
+
+}  // namespace muybridge::ik::internal
