@@ -1,0 +1,25 @@
+# datasets-synthetic: scenes, camera rigs, the software renderer, synthetic take folders.
+add_library(muybridge_synth
+  src/scene.cc
+  src/rig.cc
+  src/render.cc
+  src/synthesize.cc)
+target_include_directories(muybridge_synth PUBLIC include)
+target_link_libraries(muybridge_synth
+  PUBLIC muybridge_capture muybridge_ik muybridge_tracking ${OpenCV_LIBS}
+  PRIVATE Threads::Threads)
+if(TARGET muybridge_retarget)
+  target_link_libraries(muybridge_synth PUBLIC muybridge_retarget)
+endif()
+
+if(MUYBRIDGE_BUILD_TESTS)
+  add_executable(muybridge_synth_test tests/synth_test.cc)
+  target_link_libraries(muybridge_synth_test PRIVATE muybridge_synth GTest::gtest_main)
+  add_test(NAME synth COMMAND muybridge_synth_test)
+endif()
+
+if(MUYBRIDGE_BUILD_BENCHMARKS)
+  # Renders the leg take and measures render time, detection rate and corner error.
+  add_executable(muybridge_synth_bench bench/synth_bench.cc)
+  target_link_libraries(muybridge_synth_bench PRIVATE muybridge_synth)
+endif()

@@ -1,0 +1,299 @@
+// The take folder writer: renders every camera's frames in parallel and writes the truth.
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <exception>
+#include <limits>
+#include <map>
+#include <mutex>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
+#include <sstream>
+#include <thread>
+
+#include "muybridge/capture/io.h"
+#include "muybridge/capture/take.h"
+#include "muybridge/ik/kinematics.h"
+#include "muybridge/ik/motion.h"
+#include "muybridge/synth/synth.h"
+#include "muybridge/tracking/tracks.h"
+
+namespace muybridge::synth {
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string Join(const std::vector<std::string>& v) {
+  std::string s;
+  for (const auto& x : v) s += (s.empty() ? "" : ", ") + x;
+  return s;
+}
+
+// H.264 in an MP4 through OpenCV's FFmpeg writer. 'avc1' is the MP4 tag for H.264 that
+// FFmpeg accepts as is (it maps 'H264'/'X264' to it too, with a warning).
+const int kH264Fourcc = cv::VideoWriter::fourcc('a', 'v', 'c', '1');
+
+fs::path FramePath(const fs::path& video_dir, const std::string& cam, int frame) {
+  char name[32];
+  std::snprintf(name, sizeof(name), "%06d.png", frame);
+  return video_dir / cam / name;
+}
+
+// Frames of one camera arrive from worker threads in any order; they are encoded in order.
+struct OrderedVideo {
+  std::mutex mutex;
+  cv::VideoWriter writer;
+  fs::path path;
+  int next = 0;
+  std::map<int, cv::Mat> pending;
+};
+
+// truth/contacts.csv: frame,foot,contact — a foot is down while the lowest corner of its
+// body is within the scene's contact height of the ground.
+std::string ContactsCsv(const Scene& scene, const ik::Motion& motion) {
+  const ik::Skeleton& s = scene.subject;
+  std::vector<int> feet;
+  for (const auto& name : scene.feet) {
+    const int j = s.Find(name);
+    if (j < 0 || s.joints[j].body.empty())
+      throw Error("scene '" + s.name + "': foot '" + name + "' is not a segment with a body");
+    feet.push_back(j);
+  }
+  std::ostringstream out;
+  out << "frame,foot,contact\n";
+  for (size_t i = 0; i < motion.frames.size(); ++i) {
+    const auto world = ik::ComputeWorldFrames(s, motion.poses[i]);
+    for (int j : feet) {
+      const ik::Box& b = s.joints[j].body;
+      double lowest = std::numeric_limits<double>::infinity();
+      for (int c = 0; c < 8; ++c) {
+        const Eigen::Vector3d u(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
+        lowest =
+            std::min(lowest, (world[j] * Eigen::Vector3d(b.center + b.size.cwiseProduct(u))).y());
+      }
+      out << motion.frames[i] << ',' << s.joints[j].name << ','
+          << (lowest <= scene.contact_height_m ? 1 : 0) << '\n';
+    }
+  }
+  return out.str();
+}
+
+}  // namespace
+
+bool SynthOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = m;
+    return false;
+  };
+  const auto scenes = AvailableScenes();
+  if (std::find(scenes.begin(), scenes.end(), scene) == scenes.end()) {
+    if (scene == "human-walk" || scene == "human-run" || scene == "horse-gallop")
+      return fail("scene '" + scene + "' is not implemented yet; available: " + Join(scenes));
+    return fail("unknown scene '" + scene + "'; available: " + Join(scenes));
+  }
+  if (rig == "muybridge-line")
+    return fail("rig 'muybridge-line' is not implemented yet; available: ring");
+  if (rig != "ring") return fail("unknown rig '" + rig + "'; available: ring");
+  if (preset != "clean" && preset != "realistic")
+    return fail("unknown preset '" + preset + "'; available: clean, realistic");
+  if (cameras < 1 || cameras > 100) return fail("cameras must be 1-100");
+  if (frames < 1) return fail("frames must be at least 1");
+  if (!(fps > 0) || fps > 10000) return fail("fps must be positive");
+  if (width < 16 || height < 16 || width > 8192 || height > 8192)
+    return fail("size must be between 16x16 and 8192x8192");
+  if (preset == "realistic" && (width % 2 || height % 2))
+    return fail("size must be even for H.264 video (preset realistic)");
+  if (threads < 1 || threads > 256) return fail("threads must be 1-256");
+  if (supersample < 1 || supersample > 8) return fail("supersample must be 1-8");
+  if (out.empty()) return fail("no output folder (--out)");
+  return true;
+}
+
+void Synthesize(const SynthOptions& options, SynthSummary* summary) {
+  std::string why;
+  if (!options.IsValid(&why)) throw Error("synth: " + why);
+  fs::path out = options.out;
+  if (!out.has_filename()) out = out.parent_path();  // "take/" -> "take"
+  std::error_code ec;
+  if (fs::exists(out, ec)) {
+    if (!fs::is_directory(out, ec)) throw Error(out, "exists and is not a folder");
+    if (!fs::is_empty(out, ec)) throw Error(out, "exists and is not empty; choose a new --out");
+  }
+  const fs::path parent = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  fs::create_directories(parent, ec);
+  if (ec) throw Error(parent, "cannot create folder: " + ec.message());
+  const fs::path tmp =
+      parent / ("." + out.filename().string() + ".tmp-" + std::to_string(::getpid()));
+  fs::remove_all(tmp, ec);
+
+  try {
+    const Scene scene = MakeScene(options.scene);
+    const ik::Skeleton& subject = scene.subject;
+    const Rig rig =
+        MakeRig(options.rig, options.cameras, options.width, options.height, scene, options.seed);
+    const int nc = static_cast<int>(rig.cameras.size());
+    const int nf = options.frames;
+    const bool video = options.preset == "realistic";
+
+    ik::Motion motion;
+    motion.fps = options.fps;
+    for (int f = 0; f < nf; ++f) {
+      motion.frames.push_back(f);
+      motion.poses.push_back(scene.pose_at(f / options.fps));
+    }
+
+    // take.json, subject.json, cameras.json.
+    TakeInfo info;
+    info.fps = options.fps;
+    for (const auto& c : rig.cameras) info.cameras.push_back(c.name);
+    info.tag_family = subject.tag_family;
+    info.subject_file = "subject.json";
+    info.raw = {{"generator", "muybridge synth"},
+                {"scene", options.scene},
+                {"rig", options.rig},
+                {"preset", options.preset},
+                {"seed", options.seed},
+                {"frames", nf},
+                {"width", options.width},
+                {"height", options.height},
+                {"supersample", options.supersample},
+                {"video_format", video ? "mp4 (H.264)" : "png sequence"}};
+    WriteTakeInfo(tmp / "take.json", info);
+    ik::WriteSubject(tmp / "subject.json", subject);
+    WriteRig(tmp / "cameras.json", rig);
+
+    // video/ and the per-view truth, rendered in parallel over (camera, frame).
+    const fs::path video_dir = tmp / "video";
+    fs::create_directories(video_dir);
+    std::vector<std::unique_ptr<OrderedVideo>> videos(nc);
+    for (int c = 0; c < nc; ++c) {
+      videos[c] = std::make_unique<OrderedVideo>();
+      if (video) {
+        videos[c]->path = video_dir / (rig.cameras[c].name + ".mp4");
+        videos[c]->writer.open(videos[c]->path.string(), cv::CAP_FFMPEG, kH264Fourcc, options.fps,
+                               cv::Size(options.width, options.height), false);
+        if (!videos[c]->writer.isOpened())
+          throw Error(videos[c]->path,
+                      "cannot open an H.264 writer (OpenCV FFmpeg backend, fourcc avc1)");
+      } else {
+        fs::create_directories(video_dir / rig.cameras[c].name);
+      }
+    }
+    std::vector<std::vector<std::vector<TagView>>> views(nf, std::vector<std::vector<TagView>>(nc));
+
+    RenderOptions ropt;
+    ropt.supersample = options.supersample;
+    const auto t0 = std::chrono::steady_clock::now();
+    std::atomic<long> next_job{0};
+    std::atomic<bool> failed{false};
+    std::exception_ptr first_error;
+    std::mutex error_mutex;
+    const long jobs = static_cast<long>(nc) * nf;
+    auto worker = [&]() {
+      try {
+        Renderer renderer(subject, ropt);
+        const std::vector<int> png_params = {cv::IMWRITE_PNG_COMPRESSION, 3};
+        for (long job = next_job++; job < jobs && !failed; job = next_job++) {
+          // Camera-major, so that frames reach each camera's encoder nearly in order.
+          const int c = static_cast<int>(job / nf), f = static_cast<int>(job % nf);
+          View view = renderer.Render(motion.poses[f], rig.cameras[c]);
+          views[f][c] = std::move(view.tags);
+          cv::Mat img = FinishFrame(view.linear, options.preset, options.seed, c, f);
+          if (!video) {
+            const fs::path p = FramePath(video_dir, rig.cameras[c].name, f);
+            if (!cv::imwrite(p.string(), img, png_params)) throw Error(p, "cannot write image");
+            continue;
+          }
+          OrderedVideo& v = *videos[c];
+          std::lock_guard<std::mutex> lock(v.mutex);
+          v.pending.emplace(f, std::move(img));
+          for (auto it = v.pending.find(v.next); it != v.pending.end();
+               it = v.pending.find(v.next)) {
+            v.writer.write(it->second);
+            v.pending.erase(it);
+            ++v.next;
+          }
+        }
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (!first_error) first_error = std::current_exception();
+        failed = true;
+      }
+    };
+    std::vector<std::thread> pool;
+    const int nthreads = static_cast<int>(std::min<long>(options.threads, jobs));
+    for (int i = 0; i < nthreads; ++i) pool.emplace_back(worker);
+    for (auto& t : pool) t.join();
+    if (first_error) std::rethrow_exception(first_error);
+    for (auto& v : videos) {
+      if (!video) continue;
+      v->writer.release();
+      if (v->next != nf) throw Error(v->path, "not every frame was encoded");
+      if (!fs::exists(v->path) || fs::file_size(v->path) == 0)
+        throw Error(v->path, "the video writer produced no file");
+    }
+    const double video_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+    // truth/
+    const fs::path truth = tmp / "truth";
+    WriteRig(truth / "cameras.json", rig);
+    ik::WriteSubject(truth / "subject.json", subject);
+    ik::WriteMotionCsv(truth / "motion.csv", subject, motion);
+    ik::WriteJoints3dCsv(truth / "joints3d.csv", subject, motion);
+
+    std::vector<tracking::Marker3d> markers;
+    std::ostringstream tracks;
+    tracks << "frame,camera,tag,corner,u,v,visible\n";
+    for (int f = 0; f < nf; ++f) {
+      const auto world = ik::ComputeWorldFrames(subject, motion.poses[f]);
+      const auto corners = ik::MarkerCornersInWorld(subject, world);
+      for (size_t m = 0; m < subject.markers.size(); ++m) {
+        int ncams = 0;
+        for (int c = 0; c < nc; ++c) ncams += views[f][c][m].visible ? 1 : 0;
+        for (int k = 0; k < 4; ++k) {
+          tracking::Marker3d mk;
+          mk.frame = f;
+          mk.tag = subject.markers[m].tag_id;
+          mk.corner = k;
+          mk.x = corners[m][k];
+          mk.ncams = ncams;
+          markers.push_back(mk);
+        }
+      }
+      for (int c = 0; c < nc; ++c) {
+        for (const TagView& tv : views[f][c]) {
+          for (int k : {0, 1, 2, 3, -1}) {
+            const Eigen::Vector2d& px = tv.px[k < 0 ? 4 : k];
+            tracks << f << ',' << rig.cameras[c].name << ',' << tv.tag << ',' << k << ','
+                   << FormatDouble(px.x(), 10) << ',' << FormatDouble(px.y(), 10) << ','
+                   << (tv.visible ? 1 : 0) << '\n';
+          }
+        }
+      }
+    }
+    tracking::WriteMarkers3dCsv(truth / "markers3d.csv", markers);
+    WriteFileAtomic(truth / "tracks2d.csv", tracks.str());
+    WriteFileAtomic(truth / "contacts.csv", ContactsCsv(scene, motion));
+    const nlohmann::json timing = {{"video_s", video_s}, {"calib_s", 0.0}};
+    WriteFileAtomic(truth / "timing.json", timing.dump(2) + "\n");
+
+    if (fs::exists(out, ec)) fs::remove(out, ec);  // an empty folder, checked above
+    fs::rename(tmp, out, ec);
+    if (ec) throw Error(out, "cannot move the finished take into place: " + ec.message());
+    if (summary) {
+      summary->frames = nf;
+      summary->cameras = nc;
+      summary->video_s = video_s;
+      summary->calib_s = 0;
+    }
+  } catch (...) {
+    fs::remove_all(tmp, ec);
+    throw;
+  }
+}
+
+}  // namespace muybridge::synth
