@@ -210,13 +210,13 @@ int main(int argc, char** argv) {
       d.rig = "ring";
       d.cameras = 6;
       d.frames = 60;
-      d.width = 800;
-      d.height = 600;
+      d.width = 1280;
+      d.height = 720;
       d.preset = "realistic";
       d.out = root / "take";
       std::string err;
       if (!d.IsValid(&err)) throw Error("demo: " + err);
-      std::cout << "demo: rendering the leg take (6 cameras, 60 frames, 800x600, realistic) into " << d.out.string()
+      std::cout << "demo: rendering the leg take (6 cameras, 60 frames, 1280x720, realistic) into " << d.out.string()
                 << "\n";
       muybridge::synth::SynthSummary s;
       muybridge::synth::Synthesize(d, &s);

@@ -14,9 +14,12 @@ namespace muybridge::app {
 struct TrackStageOptions {
   int threads = 2;
   double quad_decimate = 1.0;
-  // The video's transfer curve: "srgb" (undo the sRGB curve before detection, as for
-  // ordinary cameras and the synthetic takes) or "linear" (frames are used as they are).
-  std::string transfer = "srgb";
+  // The video's transfer curve: "srgb" (undo the sRGB curve before detection: corners sit
+  // where they truly are, 0.19 against 0.25 px RMS on the realistic leg take) or "linear"
+  // (frames used as they are). The default is "linear" for now because the 8-bit
+  // linearized frames lose small shaded tags (detection 0.92 against 0.97 on that take);
+  // issue 4 makes linearization lossless and then the default.
+  std::string transfer = "linear";
 };
 // TAKE -> DIR/tracks2d.csv, DIR/inputs/{take.json, subject.json, cameras.json, source.json}.
 // `cameras_json` overrides TAKE/cameras.json when not empty.

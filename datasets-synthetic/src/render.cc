@@ -19,14 +19,16 @@ namespace {
 const Eigen::Vector3d kLightDir = Eigen::Vector3d(0.4, 1.0, 0.6).normalized();
 constexpr double kAmbient = 0.45;
 constexpr double kDiffuse = 0.55;
-// Albedos.
-constexpr double kSegmentAlbedo[] = {0.30, 0.46, 0.24, 0.38, 0.52, 0.34};
+// Albedos. Segments are dark, as a mocap suit is, so that a tag's white border stands out
+// even on a face in shade (measured: with mid-grey segments, shaded tags' borders merged
+// with the segment in linear light and 25 px tags were lost).
+constexpr double kSegmentAlbedo[] = {0.10, 0.14, 0.08, 0.12, 0.16, 0.11};
 constexpr double kTagWhite = 0.85;
 constexpr double kTagBlack = 0.03;
-constexpr double kGroundAlbedo = 0.20;
+constexpr double kGroundAlbedo = 0.16;
 constexpr double kGroundChecker = 0.025;    // ± around kGroundAlbedo
 constexpr double kGroundCheckerSize = 0.5;  // metres
-constexpr double kBackdrop = 0.55;          // unlit backdrop radiance
+constexpr double kBackdrop = 0.08;          // unlit backdrop radiance: a dark wall
 constexpr double kNear = 0.01;              // metres: quads nearer than this are dropped
 
 double Lighting(const Eigen::Vector3d& normal_in_world) {
