@@ -17,7 +17,7 @@ namespace {
 const fs::path kBin = MUYBRIDGE_BIN;
 const fs::path kRoot = MUYBRIDGE_E2E_DIR;
 
-struct Run {
+struct CommandResult {
   int code = 0;
   std::string out, err;
 };
@@ -29,13 +29,13 @@ std::string Slurp(const fs::path& p) {
   return ss.str();
 }
 
-Run Muybridge(const std::string& args) {
+CommandResult Muybridge(const std::string& args) {
   static int n = 0;
   const fs::path o = kRoot / ("stdout" + std::to_string(n) + ".txt");
   const fs::path e = kRoot / ("stderr" + std::to_string(n++) + ".txt");
   const std::string cmd = "'" + kBin.string() + "' " + args + " >'" + o.string() + "' 2>'" + e.string() + "'";
   const int status = std::system(cmd.c_str());
-  Run r;
+  CommandResult r;
   r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   r.out = Slurp(o);
   r.err = Slurp(e);
@@ -66,10 +66,10 @@ class EndToEnd : public ::testing::Test {
     fs::remove_all(kRoot, ec);
     fs::create_directories(kRoot);
     // A small take: the leg, 6 cameras, 24 frames, realistic preset (H.264 video).
-    const Run synth = Muybridge("synth --scene leg --rig ring --cameras 6 --frames 24 --size 1280x720 "
+    const CommandResult synth = Muybridge("synth --scene leg --rig ring --cameras 6 --frames 24 --size 1280x720 "
                                 "--preset realistic --seed 7 --out '" + (kRoot / "take").string() + "'");
     ASSERT_EQ(synth.code, 0) << synth.err;
-    const Run proc = Muybridge("process '" + (kRoot / "take").string() + "' --out '" + (kRoot / "out").string() + "'");
+    const CommandResult proc = Muybridge("process '" + (kRoot / "take").string() + "' --out '" + (kRoot / "out").string() + "'");
     ASSERT_EQ(proc.code, 0) << proc.out << proc.err;
   }
   static fs::path Take() { return kRoot / "take"; }
@@ -90,7 +90,7 @@ class EndToEnd : public ::testing::Test {
     const fs::path out = take.string() + "-out";
     std::error_code ec;
     fs::remove_all(out, ec);
-    const Run r = Muybridge("track '" + take.string() + "' --out '" + out.string() + "'");
+    const CommandResult r = Muybridge("track '" + take.string() + "' --out '" + out.string() + "'");
     EXPECT_NE(r.code, 0);
     EXPECT_EQ(CountLines(r.err), 1) << r.err;
     EXPECT_NE(r.err.find(file), std::string::npos) << "error does not name " << file << ": " << r.err;
@@ -100,7 +100,7 @@ class EndToEnd : public ::testing::Test {
     // The same with `process`: it reports the failure and exits non-zero.
     const fs::path pout = take.string() + "-proc";
     fs::remove_all(pout, ec);
-    const Run p = Muybridge("process '" + take.string() + "' --out '" + pout.string() + "'");
+    const CommandResult p = Muybridge("process '" + take.string() + "' --out '" + pout.string() + "'");
     EXPECT_NE(p.code, 0);
     const std::string summary = Slurp(pout / "summary.csv");
     EXPECT_NE(summary.find(",failed,"), std::string::npos) << summary;
@@ -144,7 +144,7 @@ TEST_F(EndToEnd, StagesRunOneByOneAndGradientDescentBaseline) {
   fs::remove_all(dir, ec);
   ASSERT_EQ(Muybridge("track '" + Take().string() + "' --out '" + dir.string() + "'").code, 0);
   ASSERT_EQ(Muybridge("triangulate '" + dir.string() + "'").code, 0);
-  const Run gd = Muybridge("solve '" + dir.string() + "' --solver gradient-descent --fit markers --smooth off");
+  const CommandResult gd = Muybridge("solve '" + dir.string() + "' --solver gradient-descent --fit markers --smooth off");
   ASSERT_EQ(gd.code, 0) << gd.err;
   ASSERT_EQ(Muybridge("report '" + dir.string() + "'").code, 0);
   const json rg = ReadJson(dir / "report.json");
@@ -225,15 +225,15 @@ TEST_F(EndToEnd, FailedRerunKeepsEarlierOutput) {
 
 TEST_F(EndToEnd, HelpAndVersion) {
   EXPECT_EQ(Muybridge("--help").code, 0);
-  const Run v = Muybridge("--version");
+  const CommandResult v = Muybridge("--version");
   EXPECT_EQ(v.code, 0);
   EXPECT_NE(v.out.find("muybridge"), std::string::npos);
   for (const char* sub : {"demo", "synth", "calibrate", "track", "triangulate", "solve", "export", "report", "process"}) {
-    const Run h = Muybridge(std::string(sub) + " --help");
+    const CommandResult h = Muybridge(std::string(sub) + " --help");
     EXPECT_EQ(h.code, 0) << sub;
     EXPECT_GT(h.out.size(), 50u) << sub;
   }
-  const Run bad = Muybridge("solve");
+  const CommandResult bad = Muybridge("solve");
   EXPECT_NE(bad.code, 0);
   EXPECT_EQ(CountLines(bad.err), 1) << bad.err;
 }

@@ -1,6 +1,8 @@
 // muybridge: the command-line program (DESIGN.md §3).
 #include <CLI/CLI.hpp>
 #include <chrono>
+#include <cstdlib>
+#include <opencv2/core/utils/logger.hpp>
 #include <iostream>
 #include <thread>
 
@@ -41,6 +43,10 @@ int DefaultThreads() { return std::max(1u, std::thread::hardware_concurrency());
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Our errors are one line that names the file; FFmpeg's and OpenCV's own messages about
+  // a broken video would only add noise around it. (A user's own setting wins.)
+  setenv("OPENCV_FFMPEG_LOGLEVEL", "-8", /*overwrite=*/0);
+  cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
   CLI::App cli{
       "muybridge: multi-camera AprilTag motion capture. Tracks tags in synchronized videos, triangulates "
       "them, fits a jointed skeleton by Ceres inverse kinematics and exports glTF clips; renders "
