@@ -1,9 +1,12 @@
 # datasets-synthetic: scenes, camera rigs, the software renderer, synthetic take folders.
 add_library(muybridge_synth
   src/scene.cc
+  src/horse.cc
   src/rig.cc
   src/render.cc
-  src/synthesize.cc)
+  src/synthesize.cc
+  src/board.cc
+  src/contact_sheet.cc)
 target_include_directories(muybridge_synth PUBLIC include)
 target_link_libraries(muybridge_synth
   PUBLIC muybridge_capture muybridge_ik muybridge_tracking ${OpenCV_LIBS}
@@ -13,7 +16,7 @@ if(TARGET muybridge_retarget)
 endif()
 
 if(MUYBRIDGE_BUILD_TESTS)
-  add_executable(muybridge_synth_test tests/synth_test.cc)
+  add_executable(muybridge_synth_test tests/synth_test.cc tests/rigs_test.cc tests/horse_test.cc)
   target_link_libraries(muybridge_synth_test PRIVATE muybridge_synth GTest::gtest_main)
   add_test(NAME synth COMMAND muybridge_synth_test)
 endif()

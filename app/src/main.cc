@@ -82,8 +82,8 @@ int main(int argc, char** argv) {
   synth->add_option("--bvh", bvh, "drive the human from a BVH file (not available yet)");
   synth->add_option("--offsets", offsets, "per-camera frame offsets up to MAX (not available yet)");
   synth->add_option("--subject-error", subject_error, "true subject off the template by up to PCT % (not available yet)");
-  synth->add_flag("--no-cameras", no_cameras, "leave cameras.json out (not available yet)");
-  synth->add_option("--contact-sheet", contact_sheet, "write a contact sheet PNG (not available yet)");
+  synth->add_flag("--no-cameras", no_cameras, "leave cameras.json out (calibrate from calib/)");
+  synth->add_option("--contact-sheet", contact_sheet, "write a contact sheet PNG of cam00's frames");
   synth->add_option("--threads", so.threads, "render threads (output does not depend on it)")->capture_default_str();
   synth->add_option("--out", synth_out, "take folder to create")->required();
 
@@ -161,15 +161,17 @@ int main(int argc, char** argv) {
       if (!bvh.empty()) throw Error("synth: --bvh is not available yet");
       if (offsets != 0) throw Error("synth: --offsets is not available yet");
       if (subject_error != 0) throw Error("synth: --subject-error is not available yet");
-      if (no_cameras) throw Error("synth: --no-cameras is not available yet");
-      if (!contact_sheet.empty()) throw Error("synth: --contact-sheet is not available yet");
+      so.no_cameras = no_cameras;
+      so.contact_sheet = contact_sheet;
+      so.calib_frames = muybridge::synth::SynthOptions::kCalibFrames;  // calib/ in every take
       so.out = synth_out;
       std::string err;
       if (!so.IsValid(&err)) throw Error("synth: " + err);
       muybridge::synth::SynthSummary s;
       muybridge::synth::Synthesize(so, &s);
       std::cout << "wrote " << synth_out << ": " << s.cameras << " cameras, " << s.frames << " frames, video "
-                << s.video_s << " s\n";
+                << s.video_s << " s, calib " << s.calib_s << " s (" << s.calib_ground_cameras
+                << " cameras see >= 4 tags of the board on the ground)\n";
     } else if (*calibrate) {
       const fs::path out = calib_out.empty() ? fs::path(calib_take) / "cameras.json" : fs::path(calib_out);
       const auto rec = app::RunCalibrate(calib_take, out, calib_force, DefaultThreads());

@@ -57,6 +57,8 @@ bool RenderOptions::IsValid(std::string* error) const {
   if (!(max_view_angle_deg > 0 && max_view_angle_deg <= 90))
     return fail("max_view_angle_deg must be in (0, 90]");
   if (!(depth_tolerance_m > 0)) return fail("depth_tolerance_m must be > 0");
+  for (double a : segment_albedo)
+    if (!(a >= 0 && a <= 1)) return fail("segment_albedo must be in [0, 1]");
   return true;
 }
 
@@ -233,13 +235,17 @@ void Renderer::Impl::Draw(const Quad& q) {
   // A hair of slack so that samples on an edge shared by two faces never fall between.
   const double hx = q.hx * (1 + 1e-9), hy = q.hy * (1 + 1e-9);
   const int tex_n = q.texture ? q.texture->cols : 0;
+  // A quad wins ties with what was drawn before it in its own plane (the ground under a
+  // board lying on it, a plate under its tags): its 1/z only has to come within a relative
+  // 1e-6 (5 µm at 5 m) of the nearest so far.
+  constexpr double tie = 1 - 1e-6;
   for (int Y = y0; Y <= y1; ++Y) {
     const Eigen::Vector3d row = H.col(1) * Y + H.col(2);
     float* rad = &radiance[static_cast<size_t>(Y) * ws];
     float* iz = &inv_z[static_cast<size_t>(Y) * ws];
     for (int X = x0; X <= x1; ++X) {
       const double c = row.z() + H(2, 0) * X;
-      if (c <= 0 || c <= iz[X]) continue;
+      if (c <= 0 || c <= tie * iz[X]) continue;
       const double a = (row.x() + H(0, 0) * X) / c;
       const double b = (row.y() + H(1, 0) * X) / c;
       if (std::abs(a) > hx || std::abs(b) > hy) continue;
@@ -259,7 +265,10 @@ void Renderer::Impl::Draw(const Quad& q) {
 void Renderer::Impl::BoxFaces(const ik::Box& box, int segment, const Eigen::Matrix3d& Rcl,
                               const Eigen::Vector3d& pcl, const Eigen::Matrix3d& Rwl) {
   const int n_albedo = static_cast<int>(sizeof(kSegmentAlbedo) / sizeof(kSegmentAlbedo[0]));
-  const double albedo = kSegmentAlbedo[segment % n_albedo];
+  const std::vector<double>& custom = options.segment_albedo;
+  const double albedo = static_cast<size_t>(segment) < custom.size()
+                            ? custom[segment]
+                            : kSegmentAlbedo[segment % n_albedo];
   for (int i = 0; i < 3; ++i) {
     for (int sign : {1, -1}) {
       const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;

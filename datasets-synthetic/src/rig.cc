@@ -2,6 +2,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <vector>
 
 #include "muybridge/capture/io.h"
 #include "muybridge/synth/synth.h"
@@ -65,16 +66,82 @@ Rig MakeRingRig(int count, int width, int height, const Scene& scene, unsigned s
   return rig;
 }
 
+// Two lines of cameras facing each other across the subject's path (DESIGN.md §3).
+Rig MakeLineRig(int count, int width, int height, const Scene& scene, unsigned seed,
+                double duration_s) {
+  if (count < 4) throw Error("rig 'muybridge-line': needs at least 4 cameras (2 per line)");
+  if (!(duration_s >= 0)) throw Error("rig 'muybridge-line': duration must be >= 0");
+  // The path of the root translation (the first three DOFs).
+  constexpr int kSamples = 64;
+  std::vector<Eigen::Vector3d> path;
+  for (int i = 0; i <= kSamples; ++i)
+    path.push_back(scene.pose_at(duration_s * i / kSamples).head<3>());
+  // The track's direction: the horizontal displacement from start to end, else +x.
+  Eigen::Vector3d along = path.back() - path.front();
+  along.y() = 0;
+  along = along.norm() > 1e-6 ? along.normalized() : Eigen::Vector3d::UnitX();
+  const Eigen::Vector3d across = along.cross(Eigen::Vector3d::UnitY()).normalized();
+  double lo = 0, hi = 0;
+  Eigen::Vector3d mid = Eigen::Vector3d::Zero();
+  for (size_t i = 0; i < path.size(); ++i) {
+    const double a = (path[i] - path.front()).dot(along);
+    lo = i ? std::min(lo, a) : a;
+    hi = i ? std::max(hi, a) : a;
+    mid += path[i] / static_cast<double>(path.size());
+  }
+  // The track centre line: through the path's mean, at the volume centre's height.
+  const double r = scene.volume_radius;
+  const Eigen::Vector3d origin = path.front() + (mid - path.front()).dot(across) * across +
+                                 Eigen::Vector3d(0, scene.volume_center.y() - path.front().y(), 0);
+  const double start = lo - r, end = hi + r;  // the track plus a margin each end
+  const int per_line[2] = {(count + 1) / 2, count / 2};
+  constexpr double kCameraHeight = 1.5;
+  constexpr double kFieldSpacings = 2.4;  // horizontal field at the track, in spacings
+  // Across distance: a few volume radii, as Muybridge's sheds stood across the track.
+  const double distance = std::max(2.5, 2.5 * r);
+  const double dy = kCameraHeight - origin.y();
+  const double slant = std::sqrt(distance * distance + dy * dy);
+  const double spacing_max = (end - start) / std::max(1, per_line[1] - 1);
+  // f such that the field spans kFieldSpacings spacings and the volume's 2.2 r height.
+  const double fx =
+      std::min(width * slant / (kFieldSpacings * spacing_max), height * slant / (2.2 * r));
+  SplitMix64 rng(seed, 0x4C494E45 /* "LINE" */, static_cast<uint64_t>(count), 0);
+  Rig rig;
+  int index = 0;
+  for (int line = 0; line < 2; ++line) {
+    const double side = line == 0 ? 1 : -1;
+    const int n = per_line[line];
+    for (int i = 0; i < n; ++i) {
+      Camera cam;
+      cam.name = CameraName(index++);
+      cam.width = width;
+      cam.height = height;
+      cam.K = Eigen::Matrix3d::Identity();
+      cam.K(0, 0) = fx;
+      cam.K(1, 1) = fx;
+      cam.K(0, 2) = 0.5 * (width - 1) + rng.Uniform(-0.005, 0.005) * width;
+      cam.K(1, 2) = 0.5 * (height - 1) + rng.Uniform(-0.005, 0.005) * height;
+      cam.dist = {0, 0, 0, 0, 0};
+      const double a = n == 1 ? 0.5 * (start + end) : start + (end - start) * i / (n - 1);
+      const Eigen::Vector3d target = origin + a * along;
+      Eigen::Vector3d center = target + side * distance * across;
+      center.y() = kCameraHeight;
+      LookAt(center, target, &cam);
+      rig.cameras.push_back(cam);
+    }
+  }
+  return rig;
+}
+
 }  // namespace
 
 Rig MakeRig(const std::string& name, int count, int width, int height, const Scene& scene,
-            unsigned seed) {
+            unsigned seed, double duration_s) {
   if (count < 1) throw Error("rig '" + name + "': needs at least one camera");
   if (width < 16 || height < 16) throw Error("rig '" + name + "': image size too small");
   if (name == "ring") return MakeRingRig(count, width, height, scene, seed);
-  if (name == "muybridge-line")
-    throw Error("rig 'muybridge-line' is not implemented yet; available: ring");
-  throw Error("unknown rig '" + name + "'; available: ring");
+  if (name == "muybridge-line") return MakeLineRig(count, width, height, scene, seed, duration_s);
+  throw Error("unknown rig '" + name + "'; available: ring, muybridge-line");
 }
 
 }  // namespace muybridge::synth

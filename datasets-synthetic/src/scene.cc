@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "horse.h"
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/synth/synth.h"
@@ -182,13 +183,14 @@ Scene MakeLegScene() {
 
 }  // namespace
 
-std::vector<std::string> AvailableScenes() { return {"leg"}; }
+std::vector<std::string> AvailableScenes() { return {"leg", "horse-gallop"}; }
 
 Scene MakeScene(const std::string& name) {
   if (name == "leg") return MakeLegScene();
+  if (name == "horse-gallop") return MakeHorseGallopScene(false);
   std::string list;
   for (const auto& n : AvailableScenes()) list += (list.empty() ? "" : ", ") + n;
-  if (name == "human-walk" || name == "human-run" || name == "horse-gallop")
+  if (name == "human-walk" || name == "human-run")
     throw Error("scene '" + name + "' is not implemented yet; available: " + list);
   throw Error("unknown scene '" + name + "'; available: " + list);
 }

@@ -81,6 +81,112 @@ std::string ContactsCsv(const Scene& scene, const ik::Motion& motion) {
   return out.str();
 }
 
+// Renders `poses` of `skeleton` in every camera of `rig` into `dir` (an H.264 mp4 per camera
+// when `video`, else a PNG sequence per camera), in parallel over (camera, frame). Fills
+// (*views)[frame][camera] with the tags' truth and keeps camera 0's encoded frames listed in
+// `keep`. Returns the wall clock in seconds.
+double RenderSequence(const ik::Skeleton& skeleton, const std::vector<Eigen::VectorXd>& poses,
+                      const Rig& rig, const fs::path& dir, bool video, const SynthOptions& options,
+                      unsigned noise_seed, const std::vector<double>& segment_albedo,
+                      std::vector<std::vector<std::vector<TagView>>>* views,
+                      std::map<int, cv::Mat>* keep) {
+  const int nc = static_cast<int>(rig.cameras.size());
+  const int nf = static_cast<int>(poses.size());
+  fs::create_directories(dir);
+  std::vector<std::unique_ptr<OrderedVideo>> videos(nc);
+  for (int c = 0; c < nc; ++c) {
+    videos[c] = std::make_unique<OrderedVideo>();
+    if (video) {
+      videos[c]->path = dir / (rig.cameras[c].name + ".mp4");
+      videos[c]->writer.open(videos[c]->path.string(), cv::CAP_FFMPEG, kH264Fourcc, options.fps,
+                             cv::Size(options.width, options.height), false);
+      if (!videos[c]->writer.isOpened())
+        throw Error(videos[c]->path,
+                    "cannot open an H.264 writer (OpenCV FFmpeg backend, fourcc avc1)");
+    } else {
+      fs::create_directories(dir / rig.cameras[c].name);
+    }
+  }
+  views->assign(nf, std::vector<std::vector<TagView>>(nc));
+  std::mutex keep_mutex;
+
+  RenderOptions ropt;
+  ropt.supersample = options.supersample;
+  ropt.segment_albedo = segment_albedo;
+  const auto t0 = std::chrono::steady_clock::now();
+  std::atomic<long> next_job{0};
+  std::atomic<bool> failed{false};
+  std::exception_ptr first_error;
+  std::mutex error_mutex;
+  const long jobs = static_cast<long>(nc) * nf;
+  auto worker = [&]() {
+    try {
+      Renderer renderer(skeleton, ropt);
+      const std::vector<int> png_params = {cv::IMWRITE_PNG_COMPRESSION, 3};
+      for (long job = next_job++; job < jobs && !failed; job = next_job++) {
+        // Camera-major, so that frames reach each camera's encoder nearly in order.
+        const int c = static_cast<int>(job / nf), f = static_cast<int>(job % nf);
+        View view = renderer.Render(poses[f], rig.cameras[c]);
+        (*views)[f][c] = std::move(view.tags);
+        cv::Mat img = FinishFrame(view.linear, options.preset, noise_seed, c, f);
+        if (c == 0 && keep && keep->count(f)) {
+          std::lock_guard<std::mutex> lock(keep_mutex);
+          (*keep)[f] = img.clone();
+        }
+        if (!video) {
+          const fs::path p = FramePath(dir, rig.cameras[c].name, f);
+          if (!cv::imwrite(p.string(), img, png_params)) throw Error(p, "cannot write image");
+          continue;
+        }
+        OrderedVideo& v = *videos[c];
+        std::lock_guard<std::mutex> lock(v.mutex);
+        v.pending.emplace(f, std::move(img));
+        for (auto it = v.pending.find(v.next); it != v.pending.end(); it = v.pending.find(v.next)) {
+          v.writer.write(it->second);
+          v.pending.erase(it);
+          ++v.next;
+        }
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(error_mutex);
+      if (!first_error) first_error = std::current_exception();
+      failed = true;
+    }
+  };
+  std::vector<std::thread> pool;
+  const int nthreads = static_cast<int>(std::min<long>(options.threads, jobs));
+  for (int i = 0; i < nthreads; ++i) pool.emplace_back(worker);
+  for (auto& t : pool) t.join();
+  if (first_error) std::rethrow_exception(first_error);
+  for (auto& v : videos) {
+    if (!video) continue;
+    v->writer.release();
+    if (v->next != nf) throw Error(v->path, "not every frame was encoded");
+    if (!fs::exists(v->path) || fs::file_size(v->path) == 0)
+      throw Error(v->path, "the video writer produced no file");
+  }
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// tracks2d.csv rows (frame,camera,tag,corner,u,v,visible) of rendered views.
+std::string TracksCsv(const std::vector<std::vector<std::vector<TagView>>>& views, const Rig& rig) {
+  std::ostringstream tracks;
+  tracks << "frame,camera,tag,corner,u,v,visible\n";
+  for (size_t f = 0; f < views.size(); ++f) {
+    for (size_t c = 0; c < views[f].size(); ++c) {
+      for (const TagView& tv : views[f][c]) {
+        for (int k : {0, 1, 2, 3, -1}) {
+          const Eigen::Vector2d& px = tv.px[k < 0 ? 4 : k];
+          tracks << f << ',' << rig.cameras[c].name << ',' << tv.tag << ',' << k << ','
+                 << FormatDouble(px.x(), 10) << ',' << FormatDouble(px.y(), 10) << ','
+                 << (tv.visible ? 1 : 0) << '\n';
+        }
+      }
+    }
+  }
+  return tracks.str();
+}
+
 }  // namespace
 
 bool SynthOptions::IsValid(std::string* error) const {
@@ -94,9 +200,14 @@ bool SynthOptions::IsValid(std::string* error) const {
       return fail("scene '" + scene + "' is not implemented yet; available: " + Join(scenes));
     return fail("unknown scene '" + scene + "'; available: " + Join(scenes));
   }
-  if (rig == "muybridge-line")
-    return fail("rig 'muybridge-line' is not implemented yet; available: ring");
-  if (rig != "ring") return fail("unknown rig '" + rig + "'; available: ring");
+  if (rig != "ring" && rig != "muybridge-line")
+    return fail("unknown rig '" + rig + "'; available: ring, muybridge-line");
+  if (rig == "muybridge-line" && cameras < 4)
+    return fail("rig 'muybridge-line' needs at least 4 cameras (2 per line)");
+  if (calib_frames != 0 && (calib_frames < kCalibGroundFrames + 16 || calib_frames > 100000))
+    return fail("calib_frames must be 0 or at least " + std::to_string(kCalibGroundFrames + 16));
+  if (no_cameras && calib_frames == 0)
+    return fail("no_cameras needs a calibration sequence (calib_frames)");
   if (preset != "clean" && preset != "realistic")
     return fail("unknown preset '" + preset + "'; available: clean, realistic");
   if (cameras < 1 || cameras > 100) return fail("cameras must be 1-100");
@@ -132,8 +243,8 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
   try {
     const Scene scene = MakeScene(options.scene);
     const ik::Skeleton& subject = scene.subject;
-    const Rig rig =
-        MakeRig(options.rig, options.cameras, options.width, options.height, scene, options.seed);
+    const Rig rig = MakeRig(options.rig, options.cameras, options.width, options.height, scene,
+                            options.seed, options.frames / options.fps);
     const int nc = static_cast<int>(rig.cameras.size());
     const int nf = options.frames;
     const bool video = options.preset == "realistic";
@@ -160,83 +271,58 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
                 {"width", options.width},
                 {"height", options.height},
                 {"supersample", options.supersample},
-                {"video_format", video ? "mp4 (H.264)" : "png sequence"}};
+                {"video_format", video ? "mp4 (H.264)" : "png sequence"},
+                {"calib_frames", options.calib_frames},
+                {"cameras_json", !options.no_cameras}};
     WriteTakeInfo(tmp / "take.json", info);
     ik::WriteSubject(tmp / "subject.json", subject);
-    WriteRig(tmp / "cameras.json", rig);
+    if (!options.no_cameras) WriteRig(tmp / "cameras.json", rig);
 
-    // video/ and the per-view truth, rendered in parallel over (camera, frame).
-    const fs::path video_dir = tmp / "video";
-    fs::create_directories(video_dir);
-    std::vector<std::unique_ptr<OrderedVideo>> videos(nc);
-    for (int c = 0; c < nc; ++c) {
-      videos[c] = std::make_unique<OrderedVideo>();
-      if (video) {
-        videos[c]->path = video_dir / (rig.cameras[c].name + ".mp4");
-        videos[c]->writer.open(videos[c]->path.string(), cv::CAP_FFMPEG, kH264Fourcc, options.fps,
-                               cv::Size(options.width, options.height), false);
-        if (!videos[c]->writer.isOpened())
-          throw Error(videos[c]->path,
-                      "cannot open an H.264 writer (OpenCV FFmpeg backend, fourcc avc1)");
-      } else {
-        fs::create_directories(video_dir / rig.cameras[c].name);
-      }
-    }
-    std::vector<std::vector<std::vector<TagView>>> views(nf, std::vector<std::vector<TagView>>(nc));
-
-    RenderOptions ropt;
-    ropt.supersample = options.supersample;
-    const auto t0 = std::chrono::steady_clock::now();
-    std::atomic<long> next_job{0};
-    std::atomic<bool> failed{false};
-    std::exception_ptr first_error;
-    std::mutex error_mutex;
-    const long jobs = static_cast<long>(nc) * nf;
-    auto worker = [&]() {
-      try {
-        Renderer renderer(subject, ropt);
-        const std::vector<int> png_params = {cv::IMWRITE_PNG_COMPRESSION, 3};
-        for (long job = next_job++; job < jobs && !failed; job = next_job++) {
-          // Camera-major, so that frames reach each camera's encoder nearly in order.
-          const int c = static_cast<int>(job / nf), f = static_cast<int>(job % nf);
-          View view = renderer.Render(motion.poses[f], rig.cameras[c]);
-          views[f][c] = std::move(view.tags);
-          cv::Mat img = FinishFrame(view.linear, options.preset, options.seed, c, f);
-          if (!video) {
-            const fs::path p = FramePath(video_dir, rig.cameras[c].name, f);
-            if (!cv::imwrite(p.string(), img, png_params)) throw Error(p, "cannot write image");
-            continue;
-          }
-          OrderedVideo& v = *videos[c];
-          std::lock_guard<std::mutex> lock(v.mutex);
-          v.pending.emplace(f, std::move(img));
-          for (auto it = v.pending.find(v.next); it != v.pending.end();
-               it = v.pending.find(v.next)) {
-            v.writer.write(it->second);
-            v.pending.erase(it);
-            ++v.next;
-          }
-        }
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(error_mutex);
-        if (!first_error) first_error = std::current_exception();
-        failed = true;
-      }
-    };
-    std::vector<std::thread> pool;
-    const int nthreads = static_cast<int>(std::min<long>(options.threads, jobs));
-    for (int i = 0; i < nthreads; ++i) pool.emplace_back(worker);
-    for (auto& t : pool) t.join();
-    if (first_error) std::rethrow_exception(first_error);
-    for (auto& v : videos) {
-      if (!video) continue;
-      v->writer.release();
-      if (v->next != nf) throw Error(v->path, "not every frame was encoded");
-      if (!fs::exists(v->path) || fs::file_size(v->path) == 0)
-        throw Error(v->path, "the video writer produced no file");
-    }
+    // video/ and the per-view truth; camera 0's frames for the contact sheet.
+    std::map<int, cv::Mat> sheet_frames;
+    for (int f : ContactSheetFrames(nf)) sheet_frames[f] = cv::Mat();
+    std::vector<std::vector<std::vector<TagView>>> views;
     const double video_s =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        RenderSequence(subject, motion.poses, rig, tmp / "video", video, options, options.seed, {},
+                       &views, options.contact_sheet.empty() ? nullptr : &sheet_frames);
+
+    // calib/: the board alone, in sync across cameras.
+    double calib_s = 0;
+    int ground_cameras = 0;
+    if (options.calib_frames > 0) {
+      const BoardSpec board = SynthBoardSpec();
+      for (const auto& m : subject.markers)
+        if (board.Contains(m.tag_id))
+          throw Error("synth: subject tag " + std::to_string(m.tag_id) +
+                      " is also on the calibration board");
+      const ik::Skeleton board_skeleton = BoardSkeleton(board);
+      WriteBoard(tmp / "calib" / "board.json", board);
+      ik::Motion board_motion;
+      board_motion.fps = options.fps;
+      board_motion.poses = BoardPath(scene, options.calib_frames);
+      for (int f = 0; f < options.calib_frames; ++f) board_motion.frames.push_back(f);
+      std::vector<std::vector<std::vector<TagView>>> calib_views;
+      // Another noise seed than video/'s, so that the two never share a noise pattern.
+      calib_s =
+          RenderSequence(board_skeleton, board_motion.poses, rig, tmp / "calib", video, options,
+                         options.seed ^ 0xCA11B0A8u, {kBoardAlbedo}, &calib_views, nullptr);
+      const int first_ground = options.calib_frames - SynthOptions::kCalibGroundFrames;
+      for (int c = 0; c < nc; ++c) {
+        int fewest = std::numeric_limits<int>::max();
+        for (int f = first_ground; f < options.calib_frames; ++f) {
+          int n = 0;
+          for (const TagView& tv : calib_views[f][c]) n += tv.visible ? 1 : 0;
+          fewest = std::min(fewest, n);
+        }
+        ground_cameras += fewest >= 4 ? 1 : 0;
+      }
+      const fs::path truth = tmp / "truth";
+      ik::WriteMotionCsv(truth / "calib_motion.csv", board_skeleton, board_motion);
+      WriteFileAtomic(truth / "calib_tracks2d.csv", TracksCsv(calib_views, rig));
+      const nlohmann::json calib = {{"ground_frames", {first_ground, options.calib_frames - 1}},
+                                    {"ground_cameras_seeing_4_tags", ground_cameras}};
+      WriteFileAtomic(truth / "calib.json", calib.dump(2) + "\n");
+    }
 
     // truth/
     const fs::path truth = tmp / "truth";
@@ -246,8 +332,6 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
     ik::WriteJoints3dCsv(truth / "joints3d.csv", subject, motion);
 
     std::vector<tracking::Marker3d> markers;
-    std::ostringstream tracks;
-    tracks << "frame,camera,tag,corner,u,v,visible\n";
     for (int f = 0; f < nf; ++f) {
       const auto world = ik::ComputeWorldFrames(subject, motion.poses[f]);
       const auto corners = ik::MarkerCornersInWorld(subject, world);
@@ -264,31 +348,34 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
           markers.push_back(mk);
         }
       }
-      for (int c = 0; c < nc; ++c) {
-        for (const TagView& tv : views[f][c]) {
-          for (int k : {0, 1, 2, 3, -1}) {
-            const Eigen::Vector2d& px = tv.px[k < 0 ? 4 : k];
-            tracks << f << ',' << rig.cameras[c].name << ',' << tv.tag << ',' << k << ','
-                   << FormatDouble(px.x(), 10) << ',' << FormatDouble(px.y(), 10) << ','
-                   << (tv.visible ? 1 : 0) << '\n';
-          }
-        }
-      }
     }
     tracking::WriteMarkers3dCsv(truth / "markers3d.csv", markers);
-    WriteFileAtomic(truth / "tracks2d.csv", tracks.str());
+    WriteFileAtomic(truth / "tracks2d.csv", TracksCsv(views, rig));
     WriteFileAtomic(truth / "contacts.csv", ContactsCsv(scene, motion));
-    const nlohmann::json timing = {{"video_s", video_s}, {"calib_s", 0.0}};
+    const nlohmann::json timing = {{"video_s", video_s}, {"calib_s", calib_s}};
     WriteFileAtomic(truth / "timing.json", timing.dump(2) + "\n");
 
     if (fs::exists(out, ec)) fs::remove(out, ec);  // an empty folder, checked above
     fs::rename(tmp, out, ec);
     if (ec) throw Error(out, "cannot move the finished take into place: " + ec.message());
+    if (!options.contact_sheet.empty()) {
+      std::vector<cv::Mat> frames;
+      std::vector<int> numbers;
+      for (auto& [f, img] : sheet_frames) {
+        frames.push_back(img);
+        numbers.push_back(f);
+      }
+      std::vector<uint8_t> png;
+      if (!cv::imencode(".png", MakeContactSheet(frames, numbers), png))
+        throw Error(options.contact_sheet, "cannot encode the contact sheet");
+      WriteFileAtomic(options.contact_sheet, std::string(png.begin(), png.end()));
+    }
     if (summary) {
       summary->frames = nf;
       summary->cameras = nc;
       summary->video_s = video_s;
-      summary->calib_s = 0;
+      summary->calib_s = calib_s;
+      summary->calib_ground_cameras = ground_cameras;
     }
   } catch (...) {
     fs::remove_all(tmp, ec);

@@ -173,7 +173,7 @@ TEST(SceneTest, LegIsTheNotesLegOnAPelvis) {
     ++per_segment[s.markers[i].segment];
   }
   for (int j = 0; j < 4; ++j) EXPECT_GE(per_segment[j], 2) << s.joints[j].name;
-  EXPECT_THROW(MakeScene("horse-gallop"), Error);
+  EXPECT_THROW(MakeScene("human-run"), Error);
   EXPECT_THROW(MakeScene("nope"), Error);
 }
 
@@ -282,7 +282,7 @@ TEST(RigTest, RingLooksAtTheVolumeAndFramesIt) {
   const Rig other = MakeRig("ring", 6, 640, 480, scene, 8);
   EXPECT_EQ(again.cameras[3].K, rig.cameras[3].K);
   EXPECT_NE(other.cameras[3].K, rig.cameras[3].K);
-  EXPECT_THROW(MakeRig("muybridge-line", 6, 640, 480, scene, 0), Error);
+  EXPECT_THROW(MakeRig("muybridge-line", 3, 640, 480, scene, 0), Error);  // < 2 per line
 }
 
 // ---- Rendering -----------------------------------------------------------------------------
@@ -590,13 +590,13 @@ TEST(SynthesizeTest, OptionsAreChecked) {
   SynthOptions o = Tiny("somewhere");
   std::string why;
   EXPECT_TRUE(o.IsValid(&why)) << why;
-  o.scene = "horse-gallop";
+  o.scene = "human-run";
   EXPECT_FALSE(o.IsValid(&why));
-  EXPECT_EQ(why, "scene 'horse-gallop' is not implemented yet; available: leg");
+  EXPECT_EQ(why, "scene 'human-run' is not implemented yet; available: leg, horse-gallop");
   o = Tiny("somewhere");
-  o.rig = "muybridge-line";
+  o.rig = "muybridge-line";  // two cameras cannot make two lines of two
   EXPECT_FALSE(o.IsValid(&why));
-  EXPECT_NE(why.find("not implemented"), std::string::npos);
+  EXPECT_NE(why.find("at least 4 cameras"), std::string::npos);
   o = Tiny("somewhere");
   o.preset = "grainy";
   EXPECT_FALSE(o.IsValid(&why));

@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "muybridge/capture/board.h"
 #include "muybridge/capture/camera.h"
 #include "muybridge/ik/skeleton.h"
 
@@ -34,6 +35,17 @@ struct SynthOptions {
   int threads = 2;            // frames rendered in parallel (output is identical)
   int supersample = 3;        // samples per pixel along each axis (anti-aliasing)
   std::filesystem::path out;  // the take folder to create
+  // Leave TAKE/cameras.json out (truth/cameras.json is still written): the rig must then be
+  // calibrated from calib/.
+  bool no_cameras = false;
+  // Frames of the calibration sequence calib/ (0: none). The `muybridge synth` command
+  // always asks for kCalibFrames; the library default is none, so that small takes stay
+  // small. At least kCalibGroundFrames + 16 when not 0.
+  int calib_frames = 0;
+  static constexpr int kCalibFrames = 160;
+  static constexpr int kCalibGroundFrames = 24;  // the board lies still on the ground
+  // A contact sheet PNG of the video (ContactSheet below) is written here when not empty.
+  std::filesystem::path contact_sheet;
   // Checks values and that the scene/rig/preset exist; false with a one-line reason.
   bool IsValid(std::string* error) const;
 };
@@ -43,6 +55,8 @@ struct SynthSummary {
   int cameras = 0;
   double video_s = 0;  // wall clock for video/
   double calib_s = 0;  // wall clock for calib/ (0 when none)
+  // Cameras that see at least 4 board tags (truth visibility) in every ground frame.
+  int calib_ground_cameras = 0;
 };
 
 // A scene: the subject (skeleton, bodies, markers) and its motion as a function of time.
@@ -63,8 +77,44 @@ std::vector<std::string> AvailableScenes();
 // Throws Error for an unknown scene name.
 Scene MakeScene(const std::string& name);
 // Cameras named cam00, cam01, ... Throws Error for an unknown rig name.
+// "muybridge-line" (count >= 4): two lines of count/2 cameras (the first line gets the odd
+// one) at ±D across the track, 1.5 m high, looking across it; the track is the path of the
+// subject's root translation sampled from pose_at over [0, duration_s], plus a margin of
+// volume_radius at each end. Cameras are spaced evenly along it, and the lens is chosen so
+// that a camera's horizontal field at the track centre spans 2.4 spacings (every path point
+// is then seen by at least two cameras of each line) and its vertical field the volume.
 Rig MakeRig(const std::string& name, int count, int width, int height, const Scene& scene,
-            unsigned seed);
+            unsigned seed, double duration_s = 1.0);
+
+// ---- Calibration board -------------------------------------------------------------------
+
+// The board synthetic takes film in calib/: 5 x 7 tag36h11 tags of 8 cm with 2 cm gaps
+// (their white borders touch), ids from 300.
+BoardSpec SynthBoardSpec();
+// The board's plate is printed white, like the tags' borders.
+constexpr double kBoardAlbedo = 0.8;
+// The board as a skeleton for the renderer: one free root "board" (Euler order yxz, so the
+// zero pose is world_from_board = identity) whose body is the plate (1 cm thick, its front
+// in the tags' plane y = 0; render it with segment_albedo = {kBoardAlbedo}) and whose markers are
+// the board's tags (ik::Marker pose = BoardFromTag, size = tag_size), in id order.
+ik::Skeleton BoardSkeleton(const BoardSpec& board);
+// The board's motion over `frames` frames (frames >= kCalibGroundFrames + 16): a smooth path
+// through the capture volume (a full turn about the vertical, tilts of ±40°, across the
+// volume), then down onto the ground, then still, face up at the world origin (the zero
+// pose, world_from_board = identity) for the last SynthOptions::kCalibGroundFrames frames.
+std::vector<Eigen::VectorXd> BoardPath(const Scene& scene, int frames);
+
+// ---- Contact sheet -----------------------------------------------------------------------
+
+// A contact sheet in the manner of Muybridge's plates: up to 24 frames, every
+// max(1, frames / 24)-th from frame 0, in rows of 6 (fewer columns when fewer frames),
+// each scaled by min(1, 320 / width) (INTER_AREA), 4 px grey margins around and between,
+// the frame number in the top-left corner of each.
+cv::Size ContactSheetSize(int frames, int width, int height);
+// Which frames the sheet shows, in order.
+std::vector<int> ContactSheetFrames(int frames);
+// Lays the given frames (8-bit grey, all one size; numbers[i] is written on frames[i]) out.
+cv::Mat MakeContactSheet(const std::vector<cv::Mat>& frames, const std::vector<int>& numbers);
 
 // ---- Rendering ---------------------------------------------------------------------------
 
@@ -74,6 +124,9 @@ struct RenderOptions {
   double min_edge_px = 16;          // shortest projected edge of the black square
   double max_view_angle_deg = 75;   // between the tag's normal and the direction to the camera
   double depth_tolerance_m = 0.01;  // a corner is occluded by anything nearer by more than this
+  // Albedo of each joint's body (index = joint); joints past its end take the built-in dark
+  // palette of a mocap suit. The calibration board is white (kBoardAlbedo).
+  std::vector<double> segment_albedo;
   bool IsValid(std::string* error) const;
 };
 
@@ -127,9 +180,14 @@ double SrgbDecode(double encoded);
 
 // ---- Take folder -------------------------------------------------------------------------
 
-// Writes the whole take folder: take.json, subject.json, cameras.json, video/, truth/
-// (cameras.json, subject.json, motion.csv, joints3d.csv, markers3d.csv, tracks2d.csv,
-// contacts.csv, timing.json).
+// Writes the whole take folder: take.json, subject.json, cameras.json (unless no_cameras),
+// video/, truth/ (cameras.json, subject.json, motion.csv, joints3d.csv, markers3d.csv,
+// tracks2d.csv, contacts.csv, timing.json). With calib_frames: calib/board.json and
+// calib/<cam>.mp4 (realistic) or calib/<cam>/000000.png ... (clean) of the board alone
+// (BoardPath), in sync across cameras, and truth/calib_motion.csv (the board's pose per
+// frame, BoardSkeleton's DOFs), truth/calib_tracks2d.csv (as tracks2d.csv, for the board's
+// tags) and truth/calib.json ({"ground_frames": [first, last]}). With contact_sheet: that
+// PNG of camera cam00's video frames.
 // Writes into a temporary folder beside `out` and renames it at the end, so a failure
 // leaves nothing half-written. Throws Error when `out` exists and is not empty, or when
 // the options are not valid.
