@@ -4,7 +4,10 @@
 find_library(APRILTAG_UTILS_LIBRARY apriltag-utils HINTS ${APRILTAG_LIBRARY_DIRS})
 add_library(muybridge_tracking
   src/apriltag.cc
-  src/tracks.cc)
+  src/tracks.cc
+  src/temporal.cc
+  src/trajectories.cc
+  src/offsets.cc)
 target_include_directories(muybridge_tracking PUBLIC include)
 target_link_libraries(muybridge_tracking
   PUBLIC muybridge_capture PkgConfig::APRILTAG Ceres::ceres ${OpenCV_LIBS} Threads::Threads)
@@ -16,4 +19,11 @@ if(MUYBRIDGE_BUILD_TESTS)
   add_executable(muybridge_tracking_test tests/tracking_test.cc)
   target_link_libraries(muybridge_tracking_test PRIVATE muybridge_tracking GTest::gtest_main)
   add_test(NAME tracking COMMAND muybridge_tracking_test)
+endif()
+
+# A program, not a Google Benchmark: it times TrackTake on a whole take folder.
+if(MUYBRIDGE_BUILD_BENCHMARKS)
+  add_executable(muybridge_track_bench bench/track_bench.cc)
+  target_link_libraries(muybridge_track_bench
+    PRIVATE muybridge_tracking CLI11::CLI11 nlohmann_json::nlohmann_json)
 endif()

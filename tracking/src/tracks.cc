@@ -15,6 +15,7 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
+#include <limits>
 #include <map>
 #include <sstream>
 #include <thread>
@@ -23,6 +24,7 @@
 
 #include "muybridge/capture/io.h"
 #include "muybridge/capture/take.h"
+#include "track_internal.h"
 
 namespace muybridge::tracking {
 namespace fs = std::filesystem;
@@ -115,28 +117,134 @@ std::vector<Observation2d> ReadTracks2dCsv(const fs::path& path) {
 // ---------------------------------------------------------------------------------------
 // TrackTake
 
-bool TrackOptions::IsValid(std::string* error) const {
-  std::string detector_error;
-  if (!detector.IsValid(&detector_error)) return Fail(error, "detector: " + detector_error);
-  if (threads < 1) return Fail(error, "threads must be >= 1");
+bool DetectionFilter::IsValid(std::string* error) const {
+  if (!(border_px >= 0)) return Fail(error, "filter.border_px must be >= 0");
+  if (!(white_border >= 0)) return Fail(error, "filter.white_border must be >= 0");
+  if (!(min_area_px2 >= 0)) return Fail(error, "filter.min_area_px2 must be >= 0");
+  if (!(max_edge_ratio >= 1)) return Fail(error, "filter.max_edge_ratio must be >= 1");
+  if (!(min_angle_deg >= 0 && min_angle_deg < 90)) {
+    return Fail(error, "filter.min_angle_deg must be in [0, 90)");
+  }
   return true;
 }
 
-namespace {
+std::string RejectReason(const TagDetection& d, const cv::Size& size,
+                         const DetectionFilter& filter) {
+  const auto& c = d.corners;
+  const cv::Point2d centre = QuadCenter(c);
+  for (const cv::Point2d& corner : c) {
+    const cv::Point2d p = centre + (1 + filter.white_border) * (corner - centre);
+    if (!(p.x >= filter.border_px && p.y >= filter.border_px &&
+          p.x <= size.width - 1 - filter.border_px && p.y <= size.height - 1 - filter.border_px)) {
+      return "border";
+    }
+  }
+  // Corners 0-3 of a tag as the library numbers them turn one way in the image (y down):
+  // every turn's cross product is negative. Both signs mixed: not convex or self-crossing;
+  // all positive: mirrored, which no camera produces.
+  double min_edge = std::numeric_limits<double>::infinity(), max_edge = 0;
+  const double cos_min = std::cos(filter.min_angle_deg * M_PI / 180);
+  for (int k = 0; k < 4; ++k) {
+    const cv::Point2d a = c[(k + 1) % 4] - c[k], b = c[(k + 2) % 4] - c[(k + 1) % 4];
+    if (!(a.x * b.y - a.y * b.x < 0)) return "winding";
+    const double la = std::hypot(a.x, a.y);
+    min_edge = std::min(min_edge, la);
+    max_edge = std::max(max_edge, la);
+  }
+  double area2 = 0;  // twice the shoelace area (negative for this winding)
+  for (int k = 0; k < 4; ++k) area2 += c[k].x * c[(k + 1) % 4].y - c[(k + 1) % 4].x * c[k].y;
+  if (-0.5 * area2 < filter.min_area_px2) return "area";
+  if (max_edge > filter.max_edge_ratio * min_edge) return "edge_ratio";
+  for (int k = 0; k < 4; ++k) {
+    // Interior angle at corner k, between the edges to its neighbours: within
+    // [min_angle, 180° - min_angle].
+    const cv::Point2d a = c[(k + 3) % 4] - c[k], b = c[(k + 1) % 4] - c[k];
+    const double cos_angle = a.dot(b) / (std::hypot(a.x, a.y) * std::hypot(b.x, b.y));
+    if (std::abs(cos_angle) > cos_min) return "angle";
+  }
+  return "";
+}
 
-struct CameraTrack {
-  std::vector<Observation2d> obs;
-  int frames = 0;
-  long detections = 0;
-  long rejected = 0;
-  double decode_s = 0;
-  double detect_s = 0;
-  std::exception_ptr error;
-};
+bool TemporalOptions::IsValid(std::string* error) const {
+  if (full_frame_every < 1) return Fail(error, "temporal.full_frame_every must be >= 1");
+  if (!(roi_margin_px >= 0 && roi_margin_speed >= 0 && roi_margin_fraction >= 0 &&
+        unknown_speed_px >= 0)) {
+    return Fail(error, "temporal ROI margins must be >= 0");
+  }
+  if (roi_min_size_px < 16) return Fail(error, "temporal.roi_min_size_px must be >= 16");
+  for (double scale : {roi_scale, subject_scale}) {
+    if (!(scale >= 1 && scale <= 4)) return Fail(error, "temporal crop scales must be in [1, 4]");
+  }
+  if (!(full_frame_scale >= 0.25 && full_frame_scale <= 4)) {
+    return Fail(error, "temporal.full_frame_scale must be in [0.25, 4]");
+  }
+  if (!(subject_grow >= 0)) return Fail(error, "temporal.subject_grow must be >= 0");
+  if (!(roi_max_area_fraction > 0 && roi_max_area_fraction <= 1)) {
+    return Fail(error, "temporal.roi_max_area_fraction must be in (0, 1]");
+  }
+  if (flow_window_px < 5 || flow_window_px % 2 == 0) {
+    return Fail(error, "temporal.flow_window_px must be odd and >= 5");
+  }
+  if (flow_levels < 0 || flow_levels > 6) return Fail(error, "temporal.flow_levels must be 0..6");
+  if (!(flow_max_fb_px > 0)) return Fail(error, "temporal.flow_max_fb_px must be > 0");
+  if (max_flow_frames < 0) return Fail(error, "temporal.max_flow_frames must be >= 0");
+  if (backfill_frames < 0) return Fail(error, "temporal.backfill_frames must be >= 0");
+  if (!(lost_search_widen >= 1)) return Fail(error, "temporal.lost_search_widen must be >= 1");
+  if (!(verify_search_px > 0)) return Fail(error, "temporal.verify_search_px must be > 0");
+  if (!(verify_min_contrast >= 0)) return Fail(error, "temporal.verify_min_contrast must be >= 0");
+  return true;
+}
 
-void TrackCamera(const fs::path& video_dir, const std::string& camera, const TrackOptions& options,
-                 const AprilTagDetector& detector, const std::atomic<bool>& stop,
-                 CameraTrack* out) {
+bool TrackOptions::IsValid(std::string* error) const {
+  std::string sub;
+  if (!detector.IsValid(&sub)) return Fail(error, "detector: " + sub);
+  if (threads < 1) return Fail(error, "threads must be >= 1");
+  if (!filter.IsValid(&sub)) return Fail(error, sub);
+  if (!temporal_options.IsValid(&sub)) return Fail(error, sub);
+  return true;
+}
+
+namespace internal {
+
+void AppendTagRows(int frame, const std::string& camera, int id,
+                   const std::array<cv::Point2d, 4>& corners, const cv::Point2d& center,
+                   const std::string& source, double margin, std::vector<Observation2d>* obs) {
+  for (int k = -1; k < 4; ++k) {
+    const cv::Point2d& p = k < 0 ? center : corners[k];
+    Observation2d o;
+    o.frame = frame;
+    o.camera = camera;
+    o.tag = id;
+    o.corner = k;
+    o.u = p.x;
+    o.v = p.y;
+    o.source = source;
+    o.margin = margin;
+    obs->push_back(std::move(o));
+  }
+}
+
+void KeepBest(const std::vector<TagDetection>& found, const cv::Size& size,
+              const TrackOptions& options, CameraTrack* out, std::map<int, TagDetection>* best) {
+  for (const TagDetection& d : found) {
+    if (!options.accept_ids.empty() && options.accept_ids.count(d.id) == 0) {
+      ++out->rejected;
+      continue;
+    }
+    if (options.filter.enabled && !RejectReason(d, size, options.filter).empty()) {
+      ++out->rejected_geometry;
+      continue;
+    }
+    // A tag id found twice in one image (a false positive, or a duplicate marker): keep
+    // the detection with the larger decision margin.
+    auto it = best->find(d.id);
+    if (it == best->end() || d.decision_margin > it->second.decision_margin) (*best)[d.id] = d;
+  }
+}
+
+void TrackCameraFullFrame(const fs::path& video_dir, const std::string& camera,
+                          const TrackOptions& options, const AprilTagDetector& detector,
+                          const std::atomic<bool>& stop, CameraTrack* out) {
   FrameSource source(video_dir, camera);
   cv::Mat grey;
   std::map<int, TagDetection> best;  // by id: one detection per tag and frame
@@ -150,37 +258,17 @@ void TrackCamera(const fs::path& video_dir, const std::string& camera, const Tra
     const std::vector<TagDetection> found = detector.Detect(grey);
     out->detect_s += Seconds(t1, Clock::now());
     out->frames = frame + 1;
-    // A tag id found twice in one image (a false positive, or a duplicate marker): keep
-    // the detection with the larger decision margin.
     best.clear();
-    for (const TagDetection& d : found) {
-      if (!options.accept_ids.empty() && options.accept_ids.count(d.id) == 0) {
-        ++out->rejected;
-        continue;
-      }
-      auto it = best.find(d.id);
-      if (it == best.end() || d.decision_margin > it->second.decision_margin) best[d.id] = d;
-    }
+    KeepBest(found, grey.size(), options, out, &best);
     for (const auto& [id, d] : best) {
       ++out->detections;
-      for (int k = -1; k < 4; ++k) {
-        const cv::Point2d& p = k < 0 ? d.center : d.corners[k];
-        Observation2d o;
-        o.frame = frame;
-        o.camera = camera;
-        o.tag = id;
-        o.corner = k;
-        o.u = p.x;
-        o.v = p.y;
-        o.source = "detected";
-        o.margin = d.decision_margin;
-        out->obs.push_back(std::move(o));
-      }
+      AppendTagRows(frame, camera, id, d.corners, d.center, "detected", d.decision_margin,
+                    &out->obs);
     }
   }
 }
 
-}  // namespace
+}  // namespace internal
 
 std::vector<Observation2d> TrackTake(const fs::path& video_dir,
                                      const std::vector<std::string>& cameras,
@@ -189,7 +277,7 @@ std::vector<Observation2d> TrackTake(const fs::path& video_dir,
   if (!options.IsValid(&error)) throw Error(video_dir, "tracking options: " + error);
   const auto start = Clock::now();
   const int n = static_cast<int>(cameras.size());
-  std::vector<CameraTrack> tracks(n);
+  std::vector<internal::CameraTrack> tracks(n);
   std::atomic<int> next{0};
   std::atomic<bool> stop{false};
 
@@ -199,7 +287,13 @@ std::vector<Observation2d> TrackTake(const fs::path& video_dir,
     for (int i = next++; i < n && !stop; i = next++) {
       try {
         if (!detector) detector = std::make_unique<AprilTagDetector>(options.detector);
-        TrackCamera(video_dir, cameras[i], options, *detector, stop, &tracks[i]);
+        if (options.temporal) {
+          internal::TrackCameraTemporal(video_dir, cameras[i], options, *detector, stop,
+                                        &tracks[i]);
+        } else {
+          internal::TrackCameraFullFrame(video_dir, cameras[i], options, *detector, stop,
+                                         &tracks[i]);
+        }
       } catch (const Error&) {
         tracks[i].error = std::current_exception();
         stop = true;
@@ -221,22 +315,31 @@ std::vector<Observation2d> TrackTake(const fs::path& video_dir,
   for (int w = 1; w < workers; ++w) pool.emplace_back(worker);
   worker();
   for (std::thread& t : pool) t.join();
-  for (const CameraTrack& t : tracks) {
+  for (const internal::CameraTrack& t : tracks) {
     if (t.error) std::rethrow_exception(t.error);
   }
 
   TrackSummary s;
   s.cameras = n;
   size_t total = 0;
-  for (const CameraTrack& t : tracks) total += t.obs.size();
+  for (const internal::CameraTrack& t : tracks) total += t.obs.size();
   std::vector<Observation2d> obs;
   obs.reserve(total);
-  for (CameraTrack& t : tracks) {
+  for (internal::CameraTrack& t : tracks) {
     s.frames = std::max(s.frames, t.frames);
     s.detections += t.detections;
     s.rejected += t.rejected;
+    s.rejected_geometry += t.rejected_geometry;
+    s.tracked += t.tracked;
+    s.backfilled += t.backfilled;
+    s.verified += t.verified;
+    s.full_frame_passes += t.full_frame_passes;
+    s.roi_passes += t.roi_passes;
     s.timing.decode_s += t.decode_s;
     s.timing.detect_s += t.detect_s;
+    s.timing.full_frame_s += t.full_frame_s;
+    s.timing.roi_s += t.roi_s;
+    s.timing.flow_s += t.flow_s;
     std::move(t.obs.begin(), t.obs.end(), std::back_inserter(obs));
   }
   std::stable_sort(obs.begin(), obs.end(), ObservationLess);
@@ -253,6 +356,9 @@ bool TriangulationOptions::IsValid(std::string* error) const {
   if (!(outlier_px > 0)) return Fail(error, "outlier_px must be > 0");
   if (!(outlier_factor >= 1)) return Fail(error, "outlier_factor must be >= 1");
   if (!(max_reproj_px > 0)) return Fail(error, "max_reproj_px must be > 0");
+  if (!(tracked_weight > 0 && tracked_weight <= 1)) {
+    return Fail(error, "tracked_weight must be in (0, 1]");
+  }
   return true;
 }
 
@@ -264,6 +370,7 @@ struct View {
   int camera = 0;
   Eigen::Vector2d px;
   Eigen::Vector2d xn;
+  double weight = 1;  // of its residuals and DLT rows (TriangulationOptions::tracked_weight)
 };
 
 // Pixel reprojection residuals of one world point over a set of views (for TinySolver).
@@ -281,8 +388,8 @@ struct ReprojectionResiduals {
       const View& view = (*views)[(*active)[i]];
       Eigen::Matrix<T, 2, 1> px;
       if (!ProjectWorldPoint((*cameras)[view.camera], x_in_world, &px)) return false;
-      residuals[2 * i] = px.x() - view.px.x();
-      residuals[2 * i + 1] = px.y() - view.px.y();
+      residuals[2 * i] = view.weight * (px.x() - view.px.x());
+      residuals[2 * i + 1] = view.weight * (px.y() - view.px.y());
     }
     return true;
   }
@@ -298,8 +405,8 @@ bool TriangulateDlt(const std::vector<Camera>& cameras, const std::vector<View>&
     const Camera& cam = cameras[v.camera];
     Eigen::Matrix<double, 3, 4> P;
     P << cam.R, cam.t;
-    A.row(2 * i) = v.xn.x() * P.row(2) - P.row(0);
-    A.row(2 * i + 1) = v.xn.y() * P.row(2) - P.row(1);
+    A.row(2 * i) = v.weight * (v.xn.x() * P.row(2) - P.row(0));
+    A.row(2 * i + 1) = v.weight * (v.xn.y() * P.row(2) - P.row(1));
   }
   Eigen::JacobiSVD<Eigen::Matrix<double, Eigen::Dynamic, 4>> svd(A, Eigen::ComputeFullV);
   const Eigen::Vector4d h = svd.matrixV().col(3);
@@ -550,13 +657,17 @@ std::vector<Marker3d> Triangulate(const Rig& rig, const std::vector<Observation2
         px[j] = Eigen::Vector2d(o.u, o.v);
       }
       const std::vector<Eigen::Vector2d> xn = rig.cameras[c].PixelsToNormalized(px);
-      for (size_t j = 0; j < px.size(); ++j)
-        all[by_camera[c][j]] = {static_cast<int>(c), px[j], xn[j]};
+      for (size_t j = 0; j < px.size(); ++j) {
+        const Entry& e = entries[by_camera[c][j]];
+        all[by_camera[c][j]] = {static_cast<int>(c), px[j], xn[j],
+                                e.rank == 0 ? 1.0 : options.tracked_weight};
+      }
     }
   }
 
   // Groups: runs of one (frame, tag, corner) with at least min_cameras cameras.
   std::vector<std::pair<size_t, size_t>> groups;
+  long single_view = 0;
   for (size_t b = 0; b < entries.size();) {
     size_t e = b + 1;
     while (e < entries.size() && entries[e].frame == entries[b].frame &&
@@ -564,6 +675,7 @@ std::vector<Marker3d> Triangulate(const Rig& rig, const std::vector<Observation2
       ++e;
     }
     if (static_cast<int>(e - b) >= options.min_cameras) groups.emplace_back(b, e);
+    if (e - b == 1) ++single_view;
     b = e;
   }
 
@@ -589,6 +701,7 @@ std::vector<Marker3d> Triangulate(const Rig& rig, const std::vector<Observation2
   for (std::thread& t : pool) t.join();
 
   TriangulationSummary s;
+  s.single_view = single_view;
   std::vector<Marker3d> markers;
   markers.reserve(groups.size());
   double sum_sq = 0;

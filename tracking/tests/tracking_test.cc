@@ -1,5 +1,6 @@
 // Tests of the tracking module: tag detection conventions (DESIGN.md §2), triangulation,
-// the CSV/TRC files and TrackTake.
+// the CSV/TRC files, TrackTake (full-frame and temporal), detection filters, gap filling,
+// single-view observations and frame offsets.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -17,7 +18,9 @@
 
 #include "muybridge/capture/io.h"
 #include "muybridge/tracking/apriltag.h"
+#include "muybridge/tracking/offsets.h"
 #include "muybridge/tracking/tracks.h"
+#include "muybridge/tracking/trajectories.h"
 
 namespace muybridge::tracking {
 namespace {
@@ -714,6 +717,531 @@ TEST(TrackTake, BrokenVideosThrowErrorNamingTheFile) {
   EXPECT_NE(e.find("000001.png"), std::string::npos) << e;
   e = ErrorOf([&] { TrackTake(dir.path() / "nothing", {"cam00"}, options, &summary); });
   EXPECT_NE(e.find("nothing"), std::string::npos) << e;
+}
+
+// ---------------------------------------------------------------------------------------
+// Detection filter, edge fitting
+
+TEST(DetectionFilter, RejectsImpossibleQuads) {
+  const DetectionFilter filter;  // thresholds only; RejectReason ignores `enabled`
+  const cv::Size size(640, 480);
+  TagDetection d;
+  // An upright 40 px tag as the library numbers it: 0 bottom-left, 1 bottom-right,
+  // 2 top-right, 3 top-left (image y down).
+  d.corners = {cv::Point2d(100, 140), cv::Point2d(140, 140), cv::Point2d(140, 100),
+               cv::Point2d(100, 100)};
+  EXPECT_EQ(RejectReason(d, size, filter), "");
+  TagDetection cut = d;  // a corner 1 px from the left edge
+  for (auto& p : cut.corners) p.x -= 99;
+  EXPECT_EQ(RejectReason(cut, size, filter), "border");
+  TagDetection mirrored = d;
+  std::swap(mirrored.corners[1], mirrored.corners[3]);
+  EXPECT_EQ(RejectReason(mirrored, size, filter), "winding");
+  TagDetection crossed = d;  // a bow tie
+  std::swap(crossed.corners[2], crossed.corners[3]);
+  EXPECT_EQ(RejectReason(crossed, size, filter), "winding");
+  TagDetection concave = d;
+  concave.corners[2] = cv::Point2d(110, 130);
+  EXPECT_EQ(RejectReason(concave, size, filter), "winding");
+  TagDetection tiny = d;  // 8×8 px: 64 px² < 100
+  tiny.corners = {cv::Point2d(100, 108), cv::Point2d(108, 108), cv::Point2d(108, 100),
+                  cv::Point2d(100, 100)};
+  EXPECT_EQ(RejectReason(tiny, size, filter), "area");
+  TagDetection thin = d;  // 90 × 10 px
+  thin.corners = {cv::Point2d(100, 110), cv::Point2d(190, 110), cv::Point2d(190, 100),
+                  cv::Point2d(100, 100)};
+  EXPECT_EQ(RejectReason(thin, size, filter), "edge_ratio");
+  TagDetection skewed = d;  // a parallelogram with 14° corners
+  skewed.corners = {cv::Point2d(100, 140), cv::Point2d(140, 140), cv::Point2d(300, 100),
+                    cv::Point2d(260, 100)};
+  EXPECT_EQ(RejectReason(skewed, size, filter), "angle");
+}
+
+// A tag whose black square reaches to 1 px from the image edge is found by the detector but
+// rejected by the filter (counted apart from ids not accepted).
+TEST(DetectionFilter, BorderCutTagIsRejectedInTrackTake) {
+  TempDir dir;
+  const auto video = dir.path() / "video";
+  std::filesystem::create_directories(video / "cam00");
+  cv::Mat tag = TagImage("tag36h11", 4), big;
+  cv::resize(tag, big, cv::Size(), 8, 8, cv::INTER_NEAREST);  // black square 8..71
+  cv::Mat image(240, 320, CV_8UC1, cv::Scalar(255));
+  // Black square from x = 1: drop the tag image's first 7 columns (white border).
+  big(cv::Rect(7, 0, 73, 80)).copyTo(image(cv::Rect(0, 80, 73, 80)));
+  cv::Mat other = RenderUpright("tag36h11", 6, 8, 180, 60, 320, 240);
+  cv::min(image, other, image);
+  cv::imwrite((video / "cam00" / "000000.png").string(), image);
+  TrackOptions options;
+  options.threads = 1;
+  TrackSummary summary;
+  auto obs = TrackTake(video, {"cam00"}, options, &summary);
+  ASSERT_EQ(summary.detections, 2) << "precondition: the detector finds the cut tag";
+  options.filter.enabled = true;
+  obs = TrackTake(video, {"cam00"}, options, &summary);
+  EXPECT_EQ(summary.detections, 1);
+  EXPECT_EQ(summary.rejected_geometry, 1);
+  EXPECT_EQ(summary.rejected, 0);
+  ASSERT_EQ(obs.size(), 5u);
+  EXPECT_EQ(obs[0].tag, 6);
+}
+
+// FitTagEdges on an anti-aliased warped tag: from corners 0.8 px off it lands within
+// 0.05 px of the true corners (the detector's own corners: within 0.1 px, above).
+TEST(AprilTag, FitTagEdgesRefinesCorners) {
+  const int scale = 40, ss = 4;
+  cv::Mat tag = TagImage("tag36h11", 3), src;
+  cv::resize(tag, src, cv::Size(), scale, scale, cv::INTER_NEAREST);
+  const auto src_corners = UprightCorners("tag36h11", scale, 0, 0);
+  const double a = 0.4;
+  const cv::Matx33d low_from_src(0.1 * std::cos(a), -0.1 * std::sin(a), 150.3, 0.1 * std::sin(a),
+                                 0.1 * std::cos(a), 90.6, 1e-5, 0, 1);
+  const cv::Matx33d high_from_low(ss, 0, 0.5 * (ss - 1), 0, ss, 0.5 * (ss - 1), 0, 0, 1);
+  cv::Mat high, image;
+  cv::warpPerspective(src, high, cv::Mat(high_from_low * low_from_src),
+                      cv::Size(320 * ss, 240 * ss), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
+                      cv::Scalar(255));
+  cv::resize(high, image, cv::Size(320, 240), 0, 0, cv::INTER_AREA);
+  std::array<cv::Point2d, 4> truth, start;
+  const cv::Point2d offsets[4] = {{0.8, 0}, {0, -0.8}, {-0.6, 0.5}, {0.5, 0.6}};
+  for (int k = 0; k < 4; ++k) {
+    const cv::Vec3d q = low_from_src * cv::Vec3d(src_corners[k].x, src_corners[k].y, 1);
+    truth[k] = cv::Point2d(q[0] / q[2], q[1] / q[2]);
+    start[k] = truth[k] + offsets[k];
+  }
+  std::array<cv::Point2d, 4> fitted = start;
+  ASSERT_TRUE(FitTagEdges(image, &fitted));
+  double worst = 0;
+  for (int k = 0; k < 4; ++k) worst = std::max(worst, cv::norm(fitted[k] - truth[k]));
+  std::cout << "[ measured ] FitTagEdges from 0.8 px off: worst corner error " << worst << " px\n";
+  EXPECT_LT(worst, 0.05);
+  // Far from any tag it fails and leaves the corners alone.
+  std::array<cv::Point2d, 4> nothing = {cv::Point2d(10, 30), cv::Point2d(30, 30),
+                                        cv::Point2d(30, 10), cv::Point2d(10, 10)};
+  const auto before = nothing;
+  EXPECT_FALSE(FitTagEdges(image, &nothing));
+  EXPECT_EQ(nothing[0], before[0]);
+  // FitKnownTag reads the tag's cells: its own code passes, another id's does not.
+  std::array<cv::Point2d, 4> known = start;
+  double margin = 0;
+  ASSERT_TRUE(FitKnownTag(image, TagImage("tag36h11", 3), 8, &known, &margin));
+  for (int k = 0; k < 4; ++k) EXPECT_LT(cv::norm(known[k] - truth[k]), 0.05);
+  EXPECT_GT(margin, 50);  // grey levels from the black/white midpoint (255 apart)
+  std::array<cv::Point2d, 4> other = start;
+  EXPECT_FALSE(FitKnownTag(image, TagImage("tag36h11", 4), 8, &other, nullptr));
+  EXPECT_EQ(other[0], start[0]);
+  const cv::Point2d centre = QuadCenter(truth);
+  const cv::Vec3d c = low_from_src * cv::Vec3d(199.5, 199.5, 1);
+  EXPECT_NEAR(centre.x, c[0] / c[2], 1e-6);
+  EXPECT_NEAR(centre.y, c[1] / c[2], 1e-6);
+}
+
+// DetectScaled at 2 finds the corners of a small tag in the frame's pixels.
+TEST(AprilTag, DetectScaledMapsCornersBack) {
+  AprilTagDetector detector{DetectorOptions()};
+  const int scale = 4, x0 = 101, y0 = 57;  // 4 px per cell: a 32 px black square
+  cv::Mat image = RenderUpright("tag36h11", 21, scale, x0, y0, 240, 180);
+  const auto expected = UprightCorners("tag36h11", scale, x0, y0);
+  for (double s : {1.0, 2.0, 3.0}) {
+    SCOPED_TRACE(s);
+    const auto found = detector.DetectScaled(image, s);
+    ASSERT_EQ(found.size(), 1u);
+    for (int k = 0; k < 4; ++k) {
+      EXPECT_NEAR(found[0].corners[k].x, expected[k].x, kHardEdgeTolPx);
+      EXPECT_NEAR(found[0].corners[k].y, expected[k].y, kHardEdgeTolPx);
+    }
+  }
+  EXPECT_THROW(detector.DetectScaled(image, 0.1), Error);
+}
+
+// ---------------------------------------------------------------------------------------
+// Temporal tracking
+
+// A tag moving 6 px per frame to the right (rotating slowly) over a textured background,
+// rendered anti-aliased (4× supersampled); frames kBlurred motion-blurred by 13 px so that
+// detection fails there. Returns the true corners per frame.
+constexpr int kFrames = 16;
+const std::set<int> kBlurred = {7, 8};
+std::vector<std::array<cv::Point2d, 4>> WriteMovingTag(const std::filesystem::path& dir, int id) {
+  std::filesystem::create_directories(dir);
+  const int scale = 40, ss = 4, w = 480, h = 320;
+  cv::Mat tag = TagImage("tag36h11", id), src;
+  cv::resize(tag, src, cv::Size(), scale, scale, cv::INTER_NEAREST);  // 400×400
+  const auto src_corners = UprightCorners("tag36h11", scale, 0, 0);
+  // A still background with some texture: grey squares.
+  cv::Mat background(h, w, CV_8UC1, cv::Scalar(200));
+  std::mt19937 rng(3);
+  for (int i = 0; i < 40; ++i) {
+    const int x = rng() % (w - 20), y = rng() % (h - 20);
+    cv::rectangle(background, cv::Rect(x, y, 6 + rng() % 14, 6 + rng() % 14),
+                  cv::Scalar(120 + rng() % 100), cv::FILLED);
+  }
+  const cv::Matx33d high_from_low(ss, 0, 0.5 * (ss - 1), 0, ss, 0.5 * (ss - 1), 0, 0, 1);
+  std::vector<std::array<cv::Point2d, 4>> truth;
+  for (int f = 0; f < kFrames; ++f) {
+    const double a = 0.2 + 0.02 * f, k = 0.12;  // 400 px of tag to 48 px (32 px black square)
+    const cv::Matx33d low_from_src(k * std::cos(a), -k * std::sin(a), 100.3 + 6 * f,
+                                   k * std::sin(a), k * std::cos(a), 120.7 + 0.5 * f, 0, 0, 1);
+    cv::Mat high, sprite, mask_high, mask;
+    cv::warpPerspective(src, high, cv::Mat(high_from_low * low_from_src), cv::Size(w * ss, h * ss),
+                        cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(0));
+    cv::warpPerspective(cv::Mat(src.size(), CV_8UC1, cv::Scalar(255)), mask_high,
+                        cv::Mat(high_from_low * low_from_src), cv::Size(w * ss, h * ss),
+                        cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(0));
+    cv::resize(high, sprite, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+    cv::resize(mask_high, mask, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+    // Composite the tag (with its white border) over the background.
+    cv::Mat image(h, w, CV_8UC1);
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        const double m = mask.at<uint8_t>(y, x) / 255.0;
+        image.at<uint8_t>(y, x) = cv::saturate_cast<uint8_t>(
+            sprite.at<uint8_t>(y, x) + (1 - m) * background.at<uint8_t>(y, x));
+      }
+    }
+    if (kBlurred.count(f) > 0) {
+      cv::Mat kernel = cv::Mat::ones(1, 13, CV_64F) / 13.0;  // horizontal motion blur
+      cv::filter2D(image, image, -1, kernel, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
+    }
+    std::array<cv::Point2d, 4> c;
+    for (int i = 0; i < 4; ++i) {
+      const cv::Vec3d q = low_from_src * cv::Vec3d(src_corners[i].x, src_corners[i].y, 1);
+      c[i] = cv::Point2d(q[0] / q[2], q[1] / q[2]);
+    }
+    truth.push_back(c);
+    char name[32];
+    std::snprintf(name, sizeof(name), "%06d.png", f);
+    cv::imwrite((dir / name).string(), image);
+  }
+  return truth;
+}
+
+TEST(TemporalTracking, CropsFlowAndAgreementWithFullFrame) {
+  TempDir dir;
+  const auto video = dir.path() / "video";
+  const auto truth = WriteMovingTag(video / "cam00", 3);
+  WriteMovingTag(video / "cam01", 5);
+  TrackOptions full;
+  full.threads = 1;
+  TrackSummary full_summary;
+  const auto full_obs = TrackTake(video, {"cam00"}, full, &full_summary);
+  // Precondition: full-frame detection fails on the blurred frames only.
+  std::set<int> detected_frames;
+  for (const Observation2d& o : full_obs) detected_frames.insert(o.frame);
+  for (int f = 0; f < kFrames; ++f) {
+    ASSERT_EQ(detected_frames.count(f), kBlurred.count(f) > 0 ? 0u : 1u) << "frame " << f;
+  }
+
+  TrackOptions temporal = full;
+  temporal.temporal = true;
+  temporal.filter.enabled = true;
+  temporal.temporal_options.full_frame_every = 5;
+  TrackSummary summary;
+  const auto obs = TrackTake(video, {"cam00"}, temporal, &summary);
+  EXPECT_EQ(summary.detections, kFrames - 2);
+  EXPECT_EQ(summary.tracked, 2);
+  // Full-frame passes on frames 0, 5, 10, 15; crops elsewhere.
+  EXPECT_EQ(summary.full_frame_passes, 4);
+  EXPECT_GE(summary.roi_passes, kFrames - 4 - 2);
+  ASSERT_EQ(obs.size(), 5u * kFrames);
+  std::map<std::pair<int, int>, const Observation2d*> full_rows;
+  for (const Observation2d& o : full_obs) full_rows[{o.frame, o.corner}] = &o;
+  double worst_agreement = 0, worst_tracked = 0;
+  for (const Observation2d& o : obs) {
+    EXPECT_EQ(o.tag, 3);
+    if (kBlurred.count(o.frame) > 0) {
+      EXPECT_EQ(o.source, "tracked");
+      EXPECT_EQ(o.margin, 0);
+      if (o.corner >= 0) {
+        const double e = cv::norm(cv::Point2d(o.u, o.v) - truth[o.frame][o.corner]);
+        worst_tracked = std::max(worst_tracked, e);
+      }
+    } else {
+      EXPECT_EQ(o.source, "detected");
+      const Observation2d* f = full_rows.at({o.frame, o.corner});
+      worst_agreement = std::max(worst_agreement, std::hypot(o.u - f->u, o.v - f->v));
+    }
+  }
+  std::cout << "[ measured ] temporal vs full-frame corners: worst difference " << worst_agreement
+            << " px; flow through 13 px blur: worst corner error " << worst_tracked << " px\n";
+  // Crops start on multiples of the detector's threshold tiles: the same corners as the
+  // full frame, up to rounding.
+  EXPECT_LT(worst_agreement, 1e-3);
+  // The blur smears each corner over 13 px; flow lands on its middle within 1.5 px.
+  EXPECT_LT(worst_tracked, 1.5);
+
+  // With fitted edges, tags followed are read at their predicted corners (FitKnownTag)
+  // instead of detected in crops: the same corners as full-frame detection with fitted
+  // edges, within 0.05 px.
+  TrackOptions fitted_full = full;
+  fitted_full.detector.fit_edges_linear = true;
+  const auto fitted_obs = TrackTake(video, {"cam00"}, fitted_full, nullptr);
+  TrackOptions fitted_temporal = temporal;
+  fitted_temporal.detector.fit_edges_linear = true;
+  const auto verified_obs = TrackTake(video, {"cam00"}, fitted_temporal, &summary);
+  EXPECT_GE(summary.verified, kFrames - 4 - 2 - 1);
+  EXPECT_EQ(summary.detections, kFrames - 2);
+  ASSERT_EQ(verified_obs.size(), 5u * kFrames);
+  full_rows.clear();
+  for (const Observation2d& o : fitted_obs) full_rows[{o.frame, o.corner}] = &o;
+  double worst_verified = 0;
+  for (const Observation2d& o : verified_obs) {
+    if (o.source != "detected") continue;
+    const Observation2d* f = full_rows.at({o.frame, o.corner});
+    worst_verified = std::max(worst_verified, std::hypot(o.u - f->u, o.v - f->v));
+  }
+  std::cout << "[ measured ] read at predicted corners vs detected, fitted edges: worst "
+            << worst_verified << " px\n";
+  EXPECT_LT(worst_verified, 0.05);
+
+  // Deterministic whatever the thread count.
+  temporal.threads = 1;
+  const auto one = TrackTake(video, {"cam00", "cam01"}, temporal, nullptr);
+  temporal.threads = 2;
+  const auto two = TrackTake(video, {"cam00", "cam01"}, temporal, nullptr);
+  ASSERT_EQ(one.size(), two.size());
+  for (size_t i = 0; i < one.size(); ++i) {
+    EXPECT_EQ(one[i].u, two[i].u);
+    EXPECT_EQ(one[i].source, two[i].source);
+  }
+}
+
+// A tag found late (it appears at frame 6, before the next full-frame pass at 10) is
+// searched for backwards and found in frames 6-9.
+TEST(TemporalTracking, NewcomerIsFoundBackwards) {
+  TempDir dir;
+  const auto video = dir.path() / "video";
+  std::filesystem::create_directories(video / "cam00");
+  for (int f = 0; f < 12; ++f) {
+    cv::Mat image = RenderUpright("tag36h11", 1, 6, 40 + 3 * f, 60, 400, 240);
+    if (f >= 6) {
+      cv::Mat other = RenderUpright("tag36h11", 2, 6, 250, 80 + 2 * f, 400, 240);
+      cv::min(image, other, image);
+    }
+    char name[32];
+    std::snprintf(name, sizeof(name), "%06d.png", f);
+    cv::imwrite((video / "cam00" / name).string(), image);
+  }
+  TrackOptions options;
+  options.threads = 1;
+  options.temporal = true;
+  options.temporal_options.full_frame_every = 10;
+  TrackSummary summary;
+  const auto obs = TrackTake(video, {"cam00"}, options, &summary);
+  std::set<int> frames_of_2;
+  for (const Observation2d& o : obs) {
+    if (o.tag == 2 && o.source == "detected") frames_of_2.insert(o.frame);
+  }
+  EXPECT_EQ(frames_of_2, (std::set<int>{6, 7, 8, 9, 10, 11}));
+  EXPECT_EQ(summary.backfilled, 4);
+  EXPECT_EQ(summary.detections, 12 + 6);
+}
+
+TEST(TemporalTracking, OptionsAreChecked) {
+  TrackOptions options;
+  std::string error;
+  EXPECT_TRUE(options.IsValid(&error));
+  options.temporal_options.full_frame_every = 0;
+  EXPECT_FALSE(options.IsValid(&error));
+  options = TrackOptions();
+  options.temporal_options.flow_window_px = 20;
+  EXPECT_FALSE(options.IsValid(&error));
+  options = TrackOptions();
+  options.filter.max_edge_ratio = 0.5;
+  EXPECT_FALSE(options.IsValid(&error));
+}
+
+// ---------------------------------------------------------------------------------------
+// Gap filling and single views
+
+Eigen::Vector3d SmoothPath(int frame, int corner) {
+  const double t = frame;
+  return Eigen::Vector3d(0.3 * std::sin(0.1 * t) + 0.03 * corner, 1 + 0.2 * std::cos(0.07 * t),
+                         0.01 * t);
+}
+
+TEST(FillGaps, FillsShortGapsAndReportsLongOnes) {
+  std::vector<Marker3d> markers;
+  auto missing = [](int f) { return (f >= 20 && f <= 27) || f == 50 || (f >= 70 && f <= 84); };
+  for (int f = 0; f < 100; ++f) {
+    if (missing(f)) continue;
+    for (int k = 0; k < 4; ++k) {
+      Marker3d m;
+      m.frame = f;
+      m.tag = 7;
+      m.corner = k;
+      m.x = SmoothPath(f, k);
+      m.ncams = 3;
+      markers.push_back(m);
+    }
+  }
+  GapFillSummary summary;
+  FillGaps(&markers, GapFillOptions(), &summary);
+  EXPECT_EQ(summary.filled_gaps, 2 * 4);
+  EXPECT_EQ(summary.filled_samples, 9 * 4);
+  EXPECT_EQ(summary.long_gaps, 4);
+  EXPECT_EQ(summary.long_gap_samples, 15 * 4);
+  ASSERT_EQ(summary.unfilled.size(), 4u);
+  EXPECT_EQ(summary.unfilled[0].first_frame, 70);
+  EXPECT_EQ(summary.unfilled[0].last_frame, 84);
+  EXPECT_EQ(summary.unfilled[3].corner, 3);
+  ASSERT_EQ(markers.size(), (100u - 15u) * 4u);
+  EXPECT_TRUE(std::is_sorted(markers.begin(), markers.end(), [](const auto& a, const auto& b) {
+    return std::tie(a.frame, a.tag, a.corner) < std::tie(b.frame, b.tag, b.corner);
+  }));
+  double worst = 0;
+  for (const Marker3d& m : markers) {
+    EXPECT_EQ(m.filled, missing(m.frame));
+    if (!m.filled) continue;
+    EXPECT_EQ(m.ncams, 0);
+    worst = std::max(worst, (m.x - SmoothPath(m.frame, m.corner)).norm());
+  }
+  std::cout << "[ measured ] gap filling (8-frame gap, path moving up to 3 cm/frame): worst "
+            << 1000 * worst << " mm\n";
+  // A cubic's interpolation error is of order f⁗·h⁴/384: 0.3 m · 0.1⁴ · 9⁴ / 384 ≈ 0.5 mm
+  // for this path over the 9-frame span (measured 0.9 mm; a straight line would be off by
+  // f″·h²/8 ≈ 30 mm).
+  EXPECT_LT(worst, 1.5e-3);
+  // Nothing is filled twice.
+  FillGaps(&markers, GapFillOptions(), &summary);
+  EXPECT_EQ(summary.filled_samples, 0);
+  EXPECT_EQ(summary.long_gaps, 4);
+  GapFillOptions bad;
+  bad.max_gap_frames = -1;
+  EXPECT_THROW(FillGaps(&markers, bad, nullptr), Error);
+}
+
+TEST(SingleView, TagsSeenByOneCamera) {
+  std::vector<Observation2d> obs;
+  auto add = [&](int frame, const char* cam, int tag, int corner, const char* source) {
+    Observation2d o;
+    o.frame = frame;
+    o.camera = cam;
+    o.tag = tag;
+    o.corner = corner;
+    o.source = source;
+    obs.push_back(o);
+  };
+  for (int k = -1; k < 4; ++k) {
+    add(0, "cam00", 1, k, "detected");  // frame 0: tag 1 in cam00 only
+    add(0, "cam00", 1, k, "tracked");   // a duplicate row: `detected` wins
+    add(1, "cam00", 1, k, "detected");  // frame 1: two cameras
+    add(1, "cam01", 1, k, "detected");
+    add(1, "cam01", 2, k, "tracked");  // frame 1: tag 2 in cam01 only
+  }
+  const auto single = SingleViewObservations(obs);
+  ASSERT_EQ(single.size(), 10u);
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_EQ(single[i].frame, 0);
+    EXPECT_EQ(single[i].camera, "cam00");
+    EXPECT_EQ(single[i].source, "detected");
+    EXPECT_EQ(single[i].corner, i - 1);
+    EXPECT_EQ(single[5 + i].frame, 1);
+    EXPECT_EQ(single[5 + i].tag, 2);
+  }
+  EXPECT_EQ(SingleViewObservations(obs, 3).size(), 5u + 10u + 5u);
+  TriangulationSummary summary;
+  const Rig rig = RingRig(2, 0.0);
+  for (Observation2d& o : obs) o.camera = o.camera == "cam00" ? "cam0" : "cam1";
+  Triangulate(rig, obs, TriangulationOptions(), &summary);
+  EXPECT_EQ(summary.single_view, 8);  // corners of the two single views
+}
+
+// ---------------------------------------------------------------------------------------
+// Frame offsets
+
+// Tags on a subject walking along x (mostly along the epipolar lines of a ring of cameras
+// at one height), seen by 5 cameras whose frame i shows scene frame i + offset.
+std::vector<Observation2d> OffsetObservations(const Rig& rig,
+                                              const std::map<std::string, int>& offsets, int frames,
+                                              double sigma_px, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0.0, sigma_px);
+  std::vector<Observation2d> obs;
+  for (const Camera& cam : rig.cameras) {
+    const int offset = offsets.at(cam.name);
+    for (int i = 0; i < frames; ++i) {
+      const int t = i + offset;  // the scene frame
+      if (t < 0 || t >= frames) continue;
+      for (int tag = 0; tag < 4; ++tag) {
+        // 2 cm per frame forwards, a little swing up and down.
+        const Eigen::Vector3d centre(
+            -0.4 + 0.02 * t, 0.6 + 0.15 * tag + 0.03 * std::sin(0.3 * t + tag), 0.1 * (tag - 1.5));
+        for (int k = 0; k < 4; ++k) {
+          const Eigen::Vector3d x = centre + 0.04 * Eigen::Vector3d(k % 2, k / 2, 0);
+          Eigen::Vector2d px;
+          if (!cam.Project(x, &px)) continue;
+          Observation2d o;
+          o.frame = i;
+          o.camera = cam.name;
+          o.tag = tag;
+          o.corner = k;
+          o.u = px.x() + noise(rng);
+          o.v = px.y() + noise(rng);
+          o.margin = 60;
+          obs.push_back(o);
+        }
+      }
+    }
+  }
+  return obs;
+}
+
+TEST(FrameOffsets, RecoversKnownOffsetsExactly) {
+  const Rig rig = RingRig(5, -0.1);
+  const std::map<std::string, int> truth = {
+      {"cam0", 0}, {"cam1", -3}, {"cam2", 2}, {"cam3", 3}, {"cam4", -1}};
+  const auto obs = OffsetObservations(rig, truth, 40, 0.3, 17);
+  FrameOffsetSummary summary;
+  const auto found = EstimateFrameOffsets(rig, obs, 3, &summary);
+  EXPECT_EQ(found, truth);
+  EXPECT_EQ(summary.reference, "cam0");
+  EXPECT_TRUE(summary.unresolved.empty());
+  for (const auto& [camera, cost] : summary.cost_px) {
+    // At the right offsets the score is the noise's (0.3 px); one frame off is 2 cm of
+    // motion, tens of pixels.
+    EXPECT_LT(cost, 1.0) << camera;
+    EXPECT_GT(summary.runner_up_px.at(camera), 2 * cost) << camera;
+  }
+  // Renumbered, the views agree again: triangulation keeps every sample.
+  const auto synced = ApplyFrameOffsets(obs, found, 40);
+  TriangulationSummary tri;
+  Triangulate(rig, synced, TriangulationOptions(), &tri);
+  std::cout << "[ measured ] synchronized: " << tri.outlier_views << " outlier views, "
+            << tri.dropped << " dropped";
+  EXPECT_EQ(tri.dropped, 0);
+  EXPECT_LT(tri.outlier_views, 5);
+  EXPECT_LT(tri.reprojection_rms_px, 0.5);
+  Triangulate(rig, obs, TriangulationOptions(), &tri);
+  std::cout << "; as recorded: " << tri.outlier_views << " outlier views, " << tri.dropped
+            << " dropped\n";
+  EXPECT_GT(tri.outlier_views + tri.dropped, 500);
+
+  // Every camera of a second set, the reference included, and relative offsets up to 6.
+  const std::map<std::string, int> second = {
+      {"cam0", 3}, {"cam1", -3}, {"cam2", 0}, {"cam3", 2}, {"cam4", -2}};
+  const auto found2 =
+      EstimateFrameOffsets(rig, OffsetObservations(rig, second, 40, 0.3, 5), 6, nullptr);
+  for (const auto& [camera, offset] : second) EXPECT_EQ(found2.at(camera), offset - 3) << camera;
+}
+
+TEST(FrameOffsets, ApplyAndFiles) {
+  std::vector<Observation2d> obs(3);
+  obs[0].camera = "a";
+  obs[0].frame = 0;
+  obs[1].camera = "b";
+  obs[1].frame = 1;
+  obs[2].camera = "b";
+  obs[2].frame = 9;
+  const auto moved = ApplyFrameOffsets(obs, {{"a", -1}, {"b", 2}}, 10);
+  ASSERT_EQ(moved.size(), 1u);  // a's frame 0 lands at -1 and b's 9 at 11: dropped
+  EXPECT_EQ(moved[0].frame, 3);
+  EXPECT_EQ(ApplyFrameOffsets(obs, {{"b", 2}}).size(), 3u);  // no frame count: only < 0
+  TempDir dir;
+  const std::map<std::string, int> offsets = {{"cam00", 0}, {"cam01", -2}};
+  WriteFrameOffsets(dir.path() / "offsets.json", offsets);
+  EXPECT_EQ(ReadFrameOffsets(dir.path() / "offsets.json"), offsets);
+  std::ofstream(dir.path() / "bad.json") << "{\"cam00\": 1.5}";
+  EXPECT_THROW(ReadFrameOffsets(dir.path() / "bad.json"), Error);
 }
 
 }  // namespace

@@ -34,6 +34,13 @@ struct DetectorOptions {
   // inside on sRGB frames and 0.03 px after linearizing. On for video that a camera (or
   // the realistic preset) encoded; off for frames stored linear.
   bool linearize_srgb = false;
+  // Re-fit each detection's four edges in linear light (FitTagEdges on the linearized
+  // frame, or on the frame itself without linearize_srgb) and take the corners where the
+  // lines cross. With linearize_srgb, quads are then found on the frame as encoded, which
+  // finds more tags: gamma widens the thin white border of small and shadowed tags.
+  // Measured on realistic 800×600 frames (tags 16-40 px): 94% of visible views found
+  // instead of 91%, corner RMS 0.16 px instead of 0.20 px. Off: the library's corners.
+  bool fit_edges_linear = false;
   bool IsValid(std::string* error) const;
 };
 
@@ -47,11 +54,55 @@ class AprilTagDetector {
   AprilTagDetector& operator=(const AprilTagDetector&) = delete;
   // Detects tags in an 8-bit grey image (viewed, not copied, unless linearize_srgb).
   std::vector<TagDetection> Detect(const cv::Mat& grey) const;
+  // Detects tags in `grey` scaled by `scale` (0.25..8: bilinear up, area-averaged down),
+  // corners and centres given in grey's pixels. Small tags (2-3 px per cell) are found far
+  // more often at scale 2; measured on realistic 800×600 frames, corners were no less
+  // accurate. Scaled down (like quad_decimate, which is faster still) only large tags are
+  // found. A linearized frame is linearized before it is scaled: interpolating sRGB levels
+  // moves edges outwards by ~0.2 px. Edges are fitted (fit_edges_linear) on the frame at
+  // its own resolution. Scale 1 is Detect.
+  // `other_encoding` (with linearize_srgb and fit_edges_linear): find the quads on the
+  // linearized frame instead of the encoded one; each finds some tags the other misses.
+  std::vector<TagDetection> DetectScaled(const cv::Mat& grey, double scale,
+                                         bool other_encoding = false) const;
 
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// Fits the four edges of a tag in `linear` (8-bit grey in linear light, the tag's black
+// square on its white border) from corners within about search_px of the true ones: at
+// points spaced about 2 px along each edge, the edge lies at the centroid of the squared
+// outward (dark to light) gradient across ±search_px along the edge's normal (bilinear
+// samples every 0.25 px, gradient over ±1 px); a line is fitted to each edge's points and
+// corners are where consecutive lines cross. Returns false, corners untouched, when an edge
+// has fewer than 4 points, the lines do not cross, or a corner would move by more than
+// search_px + 1.
+bool FitTagEdges(const cv::Mat& linear, std::array<cv::Point2d, 4>* corners,
+                 double search_px = 2.0);
+
+// Finds a known tag near where it is expected, without the detector: FitTagEdges from
+// `corners` (within about search_px), again from the result with half the search and with
+// 2 px (as the detector's corners are refined), then reads
+// every cell of `tag_image` (TagImage of the tag's family and id; `black_cells` as
+// TagBlackCells) through the homography of the fitted corners: a cell counts as white above
+// the midpoint between the mean of the cells that should be white and of those that should
+// be black. True, with the corners replaced, when at most max_errors cells read wrong and the
+// two means differ by at least min_contrast grey levels; `margin` (optional) is then the
+// smallest distance of a cell from the midpoint, in grey levels. About 40 µs for a 30 px tag,
+// a fifth of the detector on a crop around it.
+bool FitKnownTag(const cv::Mat& linear, const cv::Mat& tag_image, int black_cells,
+                 std::array<cv::Point2d, 4>* corners, double* margin, int max_errors = 1,
+                 double min_contrast = 20, double search_px = 3.0);
+
+// sRGB-encoded 8-bit grey levels to linear light, 8-bit (the lookup table of
+// linearize_srgb).
+void SrgbToLinear(const cv::Mat& grey, cv::Mat* linear);
+
+// Where a quad's diagonals cross: the centre of a tag seen in perspective (the image of
+// its centre under the tag's homography, as the library reports it).
+cv::Point2d QuadCenter(const std::array<cv::Point2d, 4>& corners);
 
 // Families: tag36h11, tag25h9, tag16h5, tagStandard41h12.
 //

@@ -29,24 +29,126 @@ struct Observation2d {
 void WriteTracks2dCsv(const std::filesystem::path& path, const std::vector<Observation2d>& obs);
 std::vector<Observation2d> ReadTracks2dCsv(const std::filesystem::path& path);
 
+// Checks that reject detections which cannot be a tag seen whole: cut by the image (or
+// crop) border, not a convex quad wound as a tag is, too small, too long and thin, or too
+// skewed. Off by default (today's output); TrackOptions::filter.enabled turns it on.
+struct DetectionFilter {
+  bool enabled = false;
+  // Cut by the border: the tag with its white border (the quad grown about its centre by
+  // 1 + white_border, 2/8 for tag36h11's one cell on each side of 8) comes closer than
+  // border_px to the image edge. (A tag whose black square touches the edge can still be
+  // decoded, with corners several pixels off.)
+  double border_px = 2.0;
+  double white_border = 0.25;
+  double min_area_px2 = 100;  // quad area; the detector's smallest tags are ~16 px across
+  double max_edge_ratio = 8;  // longest over shortest edge (a tag at 75° to the view: ~3.9)
+  double min_angle_deg = 20;  // smallest interior angle (skew)
+  bool IsValid(std::string* error) const;
+};
+
+// Why `d` fails `filter` in an image whose pixels span [0, size.width-1] ×
+// [0, size.height-1] in d's coordinates: "border" (cut by the image border), "winding" (not
+// convex, self-crossing or mirrored), "area", "edge_ratio", "angle"; empty when it passes.
+// Ignores filter.enabled.
+std::string RejectReason(const TagDetection& d, const cv::Size& size,
+                         const DetectionFilter& filter);
+
+// Temporal tracking (TrackOptions::temporal): each camera keeps every tag's last corners and
+// velocity, detects in crops around the predicted tags, runs full-frame detection on a
+// schedule (newcomers) or when a tag is lost, follows tags that detection misses (motion
+// blur) by pyramidal Lucas-Kanade optical flow for a few frames (rows with source
+// "tracked", margin 0), and searches the kept previous frames backwards for a newly found
+// tag (so that newcomers are not missed until the next full-frame pass).
+struct TemporalOptions {
+  int full_frame_every = 30;  // full-frame detection at least every N frames, and on the last
+  // With DetectorOptions::fit_edges_linear (the corners are fitted edges either way), a tag
+  // followed is first looked for without the detector: FitKnownTag from its predicted
+  // corners (search verify_search_px), its cells read against its known code (at most
+  // max_hamming wrong, contrast at least verify_min_contrast grey levels). The detector's
+  // crops only for the tags this misses.
+  bool verify_known = true;
+  double verify_search_px = 3;
+  double verify_min_contrast = 20;
+  // Crop around a predicted tag: its bounding box grown by roi_margin_px + roi_margin_speed ·
+  // (fastest corner's predicted motion, px/frame) + roi_margin_fraction · (box's larger side);
+  // a tag without a velocity yet counts as moving unknown_speed_px per frame.
+  double roi_margin_px = 8;
+  double roi_margin_speed = 0.5;
+  double roi_margin_fraction = 0.1;
+  double unknown_speed_px = 8;
+  int roi_min_size_px = 40;  // smallest crop side
+  // A tag not found in its crop is looked for again, while it is not found: scaled up by
+  // roi_scale when its shortest edge is below roi_scale_below_px
+  // (AprilTagDetector::DetectScaled: small tags are found far more often at 2); then, with
+  // retry_other_encoding, linearize_srgb and fit_edges_linear, with quads found on the
+  // linearized frame at 1 and (small ones) at roi_scale. Full-frame passes are scaled by
+  // full_frame_scale.
+  double roi_scale = 2.0;
+  double roi_scale_below_px = 32;
+  bool retry_other_encoding = true;
+  double full_frame_scale = 1.0;
+  // After each full-frame pass, the box around the tags known or found, grown on each side
+  // by subject_grow times its larger side, is searched again at subject_scale (new tags of
+  // the subject appear near its others; a small one is missed at full_frame_scale). Skipped
+  // when it would cost more than the frame at scale 1, or with subject_scale <=
+  // full_frame_scale.
+  double subject_scale = 2.0;
+  double subject_grow = 0.25;
+  // The subject region also with quads found on the linearized frame (as
+  // retry_other_encoding).
+  bool subject_other_encoding = true;
+  // Crops that cost more than this fraction of the frame (pixels × scale²): a full-frame
+  // pass instead.
+  double roi_max_area_fraction = 0.5;
+  int flow_window_px = 21;      // cv::calcOpticalFlowPyrLK window side
+  int flow_levels = 3;          // pyramid levels above the base
+  double flow_max_fb_px = 2.0;  // forward-backward disagreement allowed per corner
+  int max_flow_frames = 5;      // consecutive frames a tag may be followed by flow
+  // A tag that neither its crop nor flow finds is searched for in a crop whose margin is
+  // this many times larger (at scale 1; 1: not), then (redetect_on_loss) by a full-frame
+  // pass in that frame. Lost tags come back at the next full-frame pass, and the frames
+  // between are searched backwards.
+  double lost_search_widen = 2;
+  bool redetect_on_loss = false;
+  // Previous frames searched for a tag found late (kept in memory: this many frames per
+  // camera being tracked).
+  int backfill_frames = 30;
+  bool IsValid(std::string* error) const;
+};
+
 struct TrackOptions {
   DetectorOptions detector;
   int threads = 2;           // cameras decoded and detected in parallel, one detector each
   std::set<int> accept_ids;  // tag ids to keep (from subject.json); others are rejected
+  DetectionFilter filter;    // geometry checks (off by default)
+  bool temporal = false;     // temporal tracking (below); off: full-frame on every frame
+  TemporalOptions temporal_options;
   bool IsValid(std::string* error) const;
 };
 
 struct TrackTiming {
   double decode_s = 0;  // summed over threads
-  double detect_s = 0;  // summed over threads
+  double detect_s = 0;  // summed over threads (temporal: everything but decoding)
   double wall_s = 0;
+  // Temporal tracking's share of detect_s: full-frame passes, crop passes (the backward
+  // search included) and optical flow.
+  double full_frame_s = 0;
+  double roi_s = 0;
+  double flow_s = 0;
 };
 
 struct TrackSummary {
   int cameras = 0;
-  int frames = 0;       // the largest frame count over cameras
-  long detections = 0;  // tag detections kept
-  long rejected = 0;    // detections with ids not accepted
+  int frames = 0;              // the largest frame count over cameras
+  long detections = 0;         // tag detections kept (views with source "detected")
+  long rejected = 0;           // detections with ids not accepted
+  long rejected_geometry = 0;  // detections failing the DetectionFilter
+  // Temporal tracking only (0 otherwise):
+  long tracked = 0;            // views followed by optical flow (source "tracked")
+  long backfilled = 0;         // detections found by searching previous frames backwards
+  long verified = 0;           // detections by FitKnownTag (TemporalOptions::verify_known)
+  long full_frame_passes = 0;  // full-frame detections (image × camera)
+  long roi_passes = 0;         // crop detections
   TrackTiming timing;
 };
 
@@ -54,8 +156,10 @@ struct TrackSummary {
 // in parallel over cameras (one detector per worker thread). Each kept detection gives
 // five rows (corners 0-3 and the centre, -1), source "detected"; frames are numbered from
 // 0 in each camera's own clock; a tag id found twice in one image keeps the detection with
-// the larger margin. The result is sorted by frame, camera, tag, corner. Throws Error
-// naming the file for a missing or broken video (rethrown in the calling thread).
+// the larger margin. With options.temporal, tags followed by optical flow give five rows
+// with source "tracked" and margin 0 (the centre: where the diagonals cross). The result is
+// sorted by frame, camera, tag, corner and does not depend on the thread count. Throws
+// Error naming the file for a missing or broken video (rethrown in the calling thread).
 std::vector<Observation2d> TrackTake(const std::filesystem::path& video_dir,
                                      const std::vector<std::string>& cameras,
                                      const TrackOptions& options, TrackSummary* summary);
@@ -84,6 +188,10 @@ struct TriangulationOptions {
   double outlier_factor = 4.0;
   // Points whose final RMS reprojection error exceeds this (pixels) are dropped.
   double max_reproj_px = 3.0;
+  // Weight of a `tracked` view (followed by optical flow) against a `detected` one in the
+  // linear solution and the refinement (0..1]; outlier tests and reported errors stay in
+  // plain pixels.
+  double tracked_weight = 0.5;
   bool IsValid(std::string* error) const;
 };
 
@@ -91,6 +199,7 @@ struct TriangulationSummary {
   long points = 0;         // corner samples triangulated
   long dropped = 0;        // samples with >= min_cameras that failed
   long outlier_views = 0;  // views left out as outliers
+  long single_view = 0;    // corner samples seen by exactly one camera (not triangulated)
   double reprojection_rms_px = 0;
   double seconds = 0;
 };

@@ -1,0 +1,57 @@
+// Shared between TrackTake (tracks.cc) and temporal tracking (temporal.cc); not installed.
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <exception>
+#include <filesystem>
+#include <map>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "muybridge/tracking/apriltag.h"
+#include "muybridge/tracking/tracks.h"
+
+namespace muybridge::tracking::internal {
+
+// What one camera's worker produced.
+struct CameraTrack {
+  std::vector<Observation2d> obs;
+  int frames = 0;
+  long detections = 0;
+  long rejected = 0;
+  long rejected_geometry = 0;
+  long tracked = 0;
+  long backfilled = 0;
+  long verified = 0;
+  long full_frame_passes = 0;
+  long roi_passes = 0;
+  double decode_s = 0;
+  double detect_s = 0;
+  double full_frame_s = 0;
+  double roi_s = 0;
+  double flow_s = 0;
+  std::exception_ptr error;
+};
+
+// Five rows (corners 0-3, then the centre as corner -1) of one tag view.
+void AppendTagRows(int frame, const std::string& camera, int id,
+                   const std::array<cv::Point2d, 4>& corners, const cv::Point2d& center,
+                   const std::string& source, double margin, std::vector<Observation2d>* obs);
+
+// Keeps the detections of `found` (in the coordinates of an image of `size`) that pass the
+// id list and, when enabled, the geometry filter; one per id, the larger margin winning.
+// Counts what it rejects in `out`.
+void KeepBest(const std::vector<TagDetection>& found, const cv::Size& size,
+              const TrackOptions& options, CameraTrack* out, std::map<int, TagDetection>* best);
+
+// The per-camera loops: every frame full-frame, or temporal tracking.
+void TrackCameraFullFrame(const std::filesystem::path& video_dir, const std::string& camera,
+                          const TrackOptions& options, const AprilTagDetector& detector,
+                          const std::atomic<bool>& stop, CameraTrack* out);
+void TrackCameraTemporal(const std::filesystem::path& video_dir, const std::string& camera,
+                         const TrackOptions& options, const AprilTagDetector& detector,
+                         const std::atomic<bool>& stop, CameraTrack* out);
+
+}  // namespace muybridge::tracking::internal
