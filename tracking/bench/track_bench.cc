@@ -8,6 +8,7 @@
 #include <time.h>
 
 #include <CLI/CLI.hpp>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <ctime>
@@ -118,7 +119,10 @@ void PrintRun(const char* name, const TrackSummary& s, double cpu_s) {
 void CheckOffsets(const Rig& rig, const std::vector<Observation2d>& obs,
                   const std::map<std::string, int>& truth, int max_offset, const char* what) {
   FrameOffsetSummary summary;
+  const auto t0 = std::chrono::steady_clock::now();
   const auto found = EstimateFrameOffsets(rig, obs, max_offset, &summary);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const int ref = truth.count(summary.reference) ? truth.at(summary.reference) : 0;
   int exact = 0, total = 0;
   std::printf("frame offsets (%s, reference %s):\n", what, summary.reference.c_str());
@@ -132,7 +136,8 @@ void CheckOffsets(const Rig& rig, const std::vector<Observation2d>& obs,
                 summary.runner_up_px.count(camera) ? summary.runner_up_px.at(camera) : 0.0,
                 summary.pairs.count(camera) ? summary.pairs.at(camera) : 0L);
   }
-  std::printf("  %d of %d offsets exact\n", exact, total);
+  std::printf("  %d of %d offsets exact (searched -%d..%d, %.2f s)\n", exact, total, max_offset,
+              max_offset, seconds);
 }
 
 }  // namespace

@@ -627,6 +627,7 @@ std::vector<Marker3d> Triangulate(const Rig& rig, const std::vector<Observation2
   for (size_t i = 0; i < obs.size(); ++i) {
     const Observation2d& o = obs[i];
     if (o.corner < 0 || o.corner > 3 || !std::isfinite(o.u) || !std::isfinite(o.v)) continue;
+    if (!options.use_tracked && o.source != "detected") continue;
     auto it = camera_index.find(o.camera);
     if (it == camera_index.end()) {
       throw Error("triangulate: camera '" + o.camera + "' of the 2D tracks is not in the rig");

@@ -452,6 +452,46 @@ TEST(Triangulate, NeedsMinCamerasAndKnownCameras) {
   EXPECT_FALSE(bad.IsValid(&error));
 }
 
+// A tracked view 1.5 px off (within the outlier threshold) pulls the point less at a lower
+// weight, and not at all when tracked rows are left out.
+TEST(Triangulate, TrackedViewsWeighLess) {
+  const Rig rig = RingRig(3, 0.0);
+  SyntheticPoints s = MakePoints(rig, 20, 0.0, 9);
+  for (Observation2d& o : s.obs) {
+    if (o.camera == "cam2") {
+      o.source = "tracked";
+      o.margin = 0;
+      o.u += 1.5;
+    }
+  }
+  auto rmse = [&](const TriangulationOptions& options, int* ncams) {
+    const auto markers = Triangulate(rig, s.obs, options, nullptr);
+    EXPECT_EQ(markers.size(), 80u);
+    double sum_sq = 0;
+    for (const Marker3d& m : markers)
+      sum_sq += (m.x - s.truth[m.frame * 4 + m.corner]).squaredNorm();
+    *ncams = markers.empty() ? 0 : markers[0].ncams;
+    return std::sqrt(sum_sq / std::max<size_t>(1, markers.size()));
+  };
+  TriangulationOptions options;
+  int ncams = 0;
+  options.tracked_weight = 1;
+  const double equal = rmse(options, &ncams);
+  EXPECT_EQ(ncams, 3);
+  options.tracked_weight = 0.25;
+  const double lower = rmse(options, &ncams);
+  EXPECT_EQ(ncams, 3);
+  std::cout << "[ measured ] a tracked view 1.5 px off: 3D RMSE " << 1000 * equal
+            << " mm at weight 1, " << 1000 * lower << " mm at 0.25\n";
+  EXPECT_LT(lower, 0.5 * equal);
+  options.use_tracked = false;
+  EXPECT_LT(rmse(options, &ncams), 1e-6);  // two exact views
+  EXPECT_EQ(ncams, 2);
+  options.tracked_weight = 0;
+  std::string error;
+  EXPECT_FALSE(options.IsValid(&error));
+}
+
 TEST(Triangulate, Throughput) {
   const Rig rig = RingRig(6, -0.1);
   const SyntheticPoints s = MakePoints(rig, 5000, 0.3, 11);  // 20000 corner samples

@@ -29,9 +29,9 @@ struct Observation2d {
 void WriteTracks2dCsv(const std::filesystem::path& path, const std::vector<Observation2d>& obs);
 std::vector<Observation2d> ReadTracks2dCsv(const std::filesystem::path& path);
 
-// Checks that reject detections which cannot be a tag seen whole: cut by the image (or
-// crop) border, not a convex quad wound as a tag is, too small, too long and thin, or too
-// skewed. Off by default (today's output); TrackOptions::filter.enabled turns it on.
+// Checks that reject detections which cannot be a tag seen whole: cut by the image border,
+// not a convex quad wound as a tag is, too small, too long and thin, or too skewed. Off by
+// default (today's output); TrackOptions::filter.enabled turns it on.
 struct DetectionFilter {
   bool enabled = false;
   // Cut by the border: the tag with its white border (the quad grown about its centre by
@@ -53,12 +53,19 @@ struct DetectionFilter {
 std::string RejectReason(const TagDetection& d, const cv::Size& size,
                          const DetectionFilter& filter);
 
-// Temporal tracking (TrackOptions::temporal): each camera keeps every tag's last corners and
-// velocity, detects in crops around the predicted tags, runs full-frame detection on a
-// schedule (newcomers) or when a tag is lost, follows tags that detection misses (motion
-// blur) by pyramidal Lucas-Kanade optical flow for a few frames (rows with source
-// "tracked", margin 0), and searches the kept previous frames backwards for a newly found
-// tag (so that newcomers are not missed until the next full-frame pass).
+// Temporal tracking (TrackOptions::temporal), per camera and frame: every tag followed has
+// its last corners and velocity; it is looked for at its predicted corners (FitKnownTag,
+// with fitted edges), else detected in a crop around them (scaled up when small, retried on
+// the other encoding); full-frame passes run on a schedule and on the last frame, each with
+// the region around the subject searched again scaled up, for newcomers; a tag found late is
+// searched for backwards in the kept previous frames; a tag that detection misses (motion
+// blur, a passing occlusion) is followed by pyramidal Lucas-Kanade optical flow from the
+// previous frame for a few frames, forward-backward checked (edges re-fitted with
+// fit_edges_linear), giving rows with source "tracked" and margin 0. Deterministic: nothing
+// depends on threads or timing. Measured on realistic 6-camera leg takes (one thread, with
+// DetectorOptions::fit_edges_linear and the filter): 800×600, detection_rate 0.981 instead
+// of 0.911 (full-frame, today's options) at a quarter of the detection time; 1280×720,
+// 0.997 instead of 0.929 (tracked_fraction 0.002), detection 4.4× faster.
 struct TemporalOptions {
   int full_frame_every = 30;  // full-frame detection at least every N frames, and on the last
   // With DetectorOptions::fit_edges_linear (the corners are fitted edges either way), a tag
@@ -190,8 +197,13 @@ struct TriangulationOptions {
   double max_reproj_px = 3.0;
   // Weight of a `tracked` view (followed by optical flow) against a `detected` one in the
   // linear solution and the refinement (0..1]; outlier tests and reported errors stay in
-  // plain pixels.
-  double tracked_weight = 0.5;
+  // plain pixels. Measured on a realistic 800×600 leg take (tracked corners 0.6 px RMS off,
+  // detected 0.17 px): 3D RMSE over the samples full-frame tracking gives 0.71 mm at
+  // weight 1, 0.58 mm at 0.25 (0.62 mm from full-frame tracks). use_tracked false ignores
+  // tracked rows: fewer samples, but none that only tracked views give (those are worse:
+  // 0.9 mm RMSE over all samples with them, 0.6 mm without).
+  double tracked_weight = 0.25;
+  bool use_tracked = true;
   bool IsValid(std::string* error) const;
 };
 
@@ -207,7 +219,9 @@ struct TriangulationSummary {
 // Triangulates every (frame, tag, corner 0-3) seen by at least min_cameras cameras:
 // N-view DLT on undistorted normalized coordinates, refined by minimizing reprojection
 // error, outlier cameras left out. Multiple rows of one camera for one sample: `detected`
-// wins over `tracked`, then the larger margin. Throws Error for a camera not in the rig.
+// wins over `tracked`, then the larger margin; `tracked` views weigh tracked_weight. Samples
+// seen by one camera only are counted (single_view) and left to SingleViewObservations
+// (trajectories.h); gaps are filled by FillGaps. Throws Error for a camera not in the rig.
 // Output sorted by frame, tag, corner; deterministic whatever the thread count.
 std::vector<Marker3d> Triangulate(const Rig& rig, const std::vector<Observation2d>& obs,
                                   const TriangulationOptions& options,
