@@ -1,6 +1,7 @@
 # datasets-synthetic: scenes, camera rigs, the software renderer, synthetic take folders.
 add_library(muybridge_synth
   src/scene.cc
+  src/scene_building.cc
   src/horse.cc
   src/rig.cc
   src/render.cc

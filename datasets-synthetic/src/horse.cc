@@ -40,6 +40,7 @@
 // second, where the ring would stand far off). truth/contacts.csv: the four hoof segments
 // (*_fetlock), down while the sole is within 4 mm of the ground (planted soles sit at 1 mm).
 #include "horse.h"
+#include "scene_building.h"
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -52,8 +53,6 @@
 namespace muybridge::synth {
 namespace {
 
-constexpr double kDeg = M_PI / 180;
-constexpr double kPlateThickness = 0.001;  // as the leg scene: plate front 1 mm off the face
 
 constexpr double kStrideHz = 2.2;
 constexpr double kPeriod = 1 / kStrideHz;
@@ -65,37 +64,6 @@ constexpr double kRootHeight = 1.26;      // root (loin) height at touchdown, me
 constexpr double kHoofHeight = 0.20;      // fetlock joint to the sole
 constexpr double kSoleClearance = 0.001;  // sole height while planted
 
-ik::DofLimit LimitDeg(double lower, double upper) { return {lower * kDeg, upper * kDeg}; }
-
-// As scene.cc's AddTag (kept private there): a tag on the face of `segment`'s box with
-// outward normal `normal`, centred at `on_face`, upright along `up`; ids in order from 0.
-void AddTag(ik::Skeleton* s, int segment, double size, const Eigen::Vector3d& on_face,
-            const Eigen::Vector3d& normal, const Eigen::Vector3d& up) {
-  ik::Marker m;
-  m.tag_id = static_cast<int>(s->markers.size());
-  m.size = size;
-  m.segment = segment;
-  m.position = on_face + kPlateThickness * normal;
-  Eigen::Matrix3d R;
-  R.col(0) = up.cross(normal);
-  R.col(1) = up;
-  R.col(2) = normal;
-  m.rotation = Eigen::Quaterniond(R).normalized();
-  s->markers.push_back(m);
-}
-
-ik::Joint MakeJoint(const std::string& name, int parent, ik::JointType type,
-                    const Eigen::Vector3d& offset, const Eigen::Vector3d& box_center,
-                    const Eigen::Vector3d& box_size) {
-  ik::Joint j;
-  j.name = name;
-  j.parent = parent;
-  j.type = type;
-  j.offset = offset;
-  j.body.center = box_center;
-  j.body.size = box_size;
-  return j;
-}
 
 struct Leg {
   std::string prefix;  // lf, rf, lh, rh
@@ -250,23 +218,23 @@ void Horse::Build() {
   s_.tag_family = "tag36h11";
 
   // Trunk (loins and hindquarters) on the free root: yaw, pitch (+: nose down), roll.
-  ik::Joint trunk = MakeJoint("trunk", -1, ik::JointType::kFree, V::Zero(), V(0, -0.05, -0.35),
+  ik::Joint trunk = MakeJointWithBox("trunk", -1, ik::JointType::kFree, V::Zero(), V(0, -0.05, -0.35),
                               V(0.50, 0.60, 0.80));
   trunk.order = "yxz";
   trunk.limits = {LimitDeg(-30, 30), LimitDeg(-20, 20), LimitDeg(-20, 20)};
   // Thorax (withers, chest) on a saddle spine joint: flexion, lateral bend.
-  ik::Joint thorax = MakeJoint("thorax", 0, ik::JointType::kSaddle, V(0, 0, 0.05),
+  ik::Joint thorax = MakeJointWithBox("thorax", 0, ik::JointType::kSaddle, V(0, 0, 0.05),
                                V(0, -0.05, 0.40), V(0.50, 0.70, 0.80));
   thorax.order = "xy";
   thorax.limits = {LimitDeg(-15, 15), LimitDeg(-10, 10)};
   // Neck, its link z axis 45° up (rest), on a saddle: flexion (+: head down), lateral.
-  ik::Joint neck = MakeJoint("neck", 1, ik::JointType::kSaddle, V(0, 0.15, 0.75), V(0, 0, 0.35),
+  ik::Joint neck = MakeJointWithBox("neck", 1, ik::JointType::kSaddle, V(0, 0.15, 0.75), V(0, 0, 0.35),
                              V(0.22, 0.35, 0.75));
   neck.rest_rotation = Eigen::Quaterniond(Eigen::AngleAxisd(-45 * kDeg, X));
   neck.order = "xy";
   neck.limits = {LimitDeg(-40, 40), LimitDeg(-40, 40)};
   // Head, pointing 45° down (rest), on a saddle at the poll: flexion, lateral.
-  ik::Joint head = MakeJoint("head", 2, ik::JointType::kSaddle, V(0, 0, 0.72), V(0, 0, 0.25),
+  ik::Joint head = MakeJointWithBox("head", 2, ik::JointType::kSaddle, V(0, 0, 0.72), V(0, 0, 0.25),
                              V(0.20, 0.25, 0.55));
   head.rest_rotation = Eigen::Quaterniond(Eigen::AngleAxisd(90 * kDeg, X));
   head.order = "xy";
@@ -324,7 +292,7 @@ void Horse::Build() {
       const V offset = k == 0 ? leg.offset : V(0, -lengths[k - 1], 0);
       const int parent = k == 0 ? leg.parent : static_cast<int>(s_.joints.size()) - 1;
       const double depth = k == 3 ? 0.15 : widths[k];
-      ik::Joint j = MakeJoint(leg.prefix + "_" + n[k], parent,
+      ik::Joint j = MakeJointWithBox(leg.prefix + "_" + n[k], parent,
                               k == 0 ? ik::JointType::kSocket : ik::JointType::kHinge, offset,
                               V(0, -0.5 * lengths[k], 0), V(widths[k], lengths[k], depth));
       j.axis = X;
@@ -364,24 +332,6 @@ void Horse::Build() {
   com_touchdown_ = CenterOfMass(q).y();
 }
 
-// The bounding box of all bodies over the poses.
-void BodyExtent(const ik::Skeleton& s, const std::vector<Eigen::VectorXd>& poses,
-                Eigen::Vector3d* lo, Eigen::Vector3d* hi) {
-  lo->setConstant(std::numeric_limits<double>::infinity());
-  hi->setConstant(-std::numeric_limits<double>::infinity());
-  for (const auto& q : poses) {
-    const auto frames = ik::ComputeWorldFrames(s, q);
-    for (size_t j = 0; j < s.joints.size(); ++j) {
-      const ik::Box& b = s.joints[j].body;
-      for (int c = 0; c < 8; ++c) {
-        const Eigen::Vector3d u(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
-        const Eigen::Vector3d p = frames[j] * Eigen::Vector3d(b.center + b.size.cwiseProduct(u));
-        *lo = lo->cwiseMin(p);
-        *hi = hi->cwiseMax(p);
-      }
-    }
-  }
-}
 
 }  // namespace
 

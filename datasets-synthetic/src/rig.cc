@@ -31,6 +31,22 @@ std::string CameraName(int i) {
   return buf;
 }
 
+// A pinhole camera without distortion: focal length fx, the principal point at the image
+// centre ((w-1)/2 in OpenCV's convention) off by up to ±0.5 % per camera (from `rng`).
+Camera PinholeCamera(const std::string& name, int width, int height, double fx, SplitMix64* rng) {
+  Camera cam;
+  cam.name = name;
+  cam.width = width;
+  cam.height = height;
+  cam.K = Eigen::Matrix3d::Identity();
+  cam.K(0, 0) = fx;
+  cam.K(1, 1) = fx;
+  cam.K(0, 2) = 0.5 * (width - 1) + rng->Uniform(-0.005, 0.005) * width;
+  cam.K(1, 2) = 0.5 * (height - 1) + rng->Uniform(-0.005, 0.005) * height;
+  cam.dist = {0, 0, 0, 0, 0};
+  return cam;
+}
+
 // N cameras evenly on a circle around the volume, at head height looking down at its
 // centre, at the distance where the volume's sphere fills the narrower field of view.
 Rig MakeRingRig(int count, int width, int height, const Scene& scene, unsigned seed) {
@@ -45,17 +61,7 @@ Rig MakeRingRig(int count, int width, int height, const Scene& scene, unsigned s
   SplitMix64 rng(seed, 0x52494E47 /* "RING" */, static_cast<uint64_t>(count), 0);
   Rig rig;
   for (int i = 0; i < count; ++i) {
-    Camera cam;
-    cam.name = CameraName(i);
-    cam.width = width;
-    cam.height = height;
-    cam.K = Eigen::Matrix3d::Identity();
-    cam.K(0, 0) = fx;
-    cam.K(1, 1) = fx;
-    // The image centre, (w-1)/2 in OpenCV's convention, off by up to ±0.5 % per camera.
-    cam.K(0, 2) = 0.5 * (width - 1) + rng.Uniform(-0.005, 0.005) * width;
-    cam.K(1, 2) = 0.5 * (height - 1) + rng.Uniform(-0.005, 0.005) * height;
-    cam.dist = {0, 0, 0, 0, 0};
+    Camera cam = PinholeCamera(CameraName(i), width, height, fx, &rng);
     // Azimuth from +z (the subject's front) towards +x, half a step off the axes.
     const double azimuth = 2 * M_PI * (i + 0.5) / count;
     const Eigen::Vector3d center(c.x() + ring_radius * std::sin(azimuth), cam_height,
@@ -112,16 +118,7 @@ Rig MakeLineRig(int count, int width, int height, const Scene& scene, unsigned s
     const double side = line == 0 ? 1 : -1;
     const int n = per_line[line];
     for (int i = 0; i < n; ++i) {
-      Camera cam;
-      cam.name = CameraName(index++);
-      cam.width = width;
-      cam.height = height;
-      cam.K = Eigen::Matrix3d::Identity();
-      cam.K(0, 0) = fx;
-      cam.K(1, 1) = fx;
-      cam.K(0, 2) = 0.5 * (width - 1) + rng.Uniform(-0.005, 0.005) * width;
-      cam.K(1, 2) = 0.5 * (height - 1) + rng.Uniform(-0.005, 0.005) * height;
-      cam.dist = {0, 0, 0, 0, 0};
+      Camera cam = PinholeCamera(CameraName(index++), width, height, fx, &rng);
       const double a = n == 1 ? 0.5 * (start + end) : start + (end - start) * i / (n - 1);
       const Eigen::Vector3d target = origin + a * along;
       Eigen::Vector3d center = target + side * distance * across;

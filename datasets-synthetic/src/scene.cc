@@ -5,68 +5,13 @@
 #include <limits>
 
 #include "horse.h"
+#include "scene_building.h"
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/synth/synth.h"
 
 namespace muybridge::synth {
 namespace {
-
-constexpr double kDeg = M_PI / 180;
-// A tag is printed on a rigid plate this thick, glued to its box face: the marker pose
-// (what truth reports and what is rendered) is the plate's front, this far off the face.
-constexpr double kPlateThickness = 0.001;
-
-ik::DofLimit LimitDeg(double lower, double upper) { return {lower * kDeg, upper * kDeg}; }
-
-// Adds a tag on the face of `segment`'s box whose outward normal is `normal` (a unit axis
-// of the link frame), centred at `on_face` (a point of that face plane, link frame), with
-// the upright tag's y axis along `up` (a unit axis in the face plane).
-void AddTag(ik::Skeleton* s, int segment, double size, const Eigen::Vector3d& on_face,
-            const Eigen::Vector3d& normal, const Eigen::Vector3d& up) {
-  ik::Marker m;
-  m.tag_id = static_cast<int>(s->markers.size());
-  m.size = size;
-  m.segment = segment;
-  m.position = on_face + kPlateThickness * normal;
-  Eigen::Matrix3d R;  // segment_from_tag: columns are the tag's x, y, z axes
-  R.col(0) = up.cross(normal);
-  R.col(1) = up;
-  R.col(2) = normal;
-  m.rotation = Eigen::Quaterniond(R).normalized();
-  s->markers.push_back(m);
-}
-
-ik::Joint MakeJoint(const std::string& name, int parent, ik::JointType type,
-                    const Eigen::Vector3d& offset) {
-  ik::Joint j;
-  j.name = name;
-  j.parent = parent;
-  j.type = type;
-  j.offset = offset;
-  return j;
-}
-
-// The lowest point of any body over the poses, and the bounding box of all bodies.
-void BodyExtent(const ik::Skeleton& s, const std::vector<Eigen::VectorXd>& poses,
-                Eigen::Vector3d* lo, Eigen::Vector3d* hi) {
-  lo->setConstant(std::numeric_limits<double>::infinity());
-  hi->setConstant(-std::numeric_limits<double>::infinity());
-  for (const auto& q : poses) {
-    const auto frames = ik::ComputeWorldFrames(s, q);
-    for (size_t j = 0; j < s.joints.size(); ++j) {
-      const ik::Box& b = s.joints[j].body;
-      if (b.empty()) continue;
-      for (int c = 0; c < 8; ++c) {
-        const Eigen::Vector3d corner(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
-        const Eigen::Vector3d p =
-            frames[j] * Eigen::Vector3d(b.center + b.size.cwiseProduct(corner));
-        *lo = lo->cwiseMin(p);
-        *hi = hi->cwiseMax(p);
-      }
-    }
-  }
-}
 
 // The lecture notes' leg (hip socket 3 + knee 1 + ankle 1 = 5 DOF) on a free pelvis. The
 // subject faces +z with y up, so its left is +x; it is a left leg. Rest pose: standing

@@ -48,17 +48,8 @@ class GradientDescentSolver : public PoseSolver {
     r.frame = obs.frame;
     const double outlier_m = 3 * opt_.flag_rms_m;
     const int markers = internal::DistinctMarkers(s_, obs);
-    if (markers < opt_.min_markers) {
-      const auto st = internal::ComputeResidualStats(s_, initial, obs, outlier_m);
-      r.pose = initial;
-      r.flagged = true;
-      r.flag_reason = "too few markers (" + std::to_string(markers) + " < " +
-                      std::to_string(opt_.min_markers) + ")";
-      r.rms_m = st.rms_m;
-      r.max_m = st.max_m;
-      r.outliers = st.outliers;
-      return r;
-    }
+    if (markers < opt_.min_markers)
+      return internal::TooFewMarkers(s_, obs, initial, markers, opt_.min_markers, outlier_m);
     points_.clear();
     for (const auto& o : obs.markers) {
       if (!internal::Usable(s_, o)) continue;

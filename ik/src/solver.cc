@@ -200,6 +200,22 @@ ResidualStats ComputeResidualStats(const Skeleton& s, const Eigen::VectorXd& pos
   return st;
 }
 
+FrameResult TooFewMarkers(const Skeleton& s, const FrameObservations& obs,
+                          const Eigen::VectorXd& initial, int markers, int min_markers,
+                          double outlier_m) {
+  const ResidualStats st = ComputeResidualStats(s, initial, obs, outlier_m);
+  FrameResult r;
+  r.frame = obs.frame;
+  r.pose = initial;
+  r.flagged = true;
+  r.flag_reason = "too few markers (" + std::to_string(markers) + " < " +
+                  std::to_string(min_markers) + ")";
+  r.rms_m = st.rms_m;
+  r.max_m = st.max_m;
+  r.outliers = st.outliers;
+  return r;
+}
+
 std::string FlagReason(const ResidualStats& st, int min_markers, double flag_rms_m) {
   if (st.inlier_markers < min_markers)
     return "only " + std::to_string(st.inlier_markers) + " markers fit the model (" +

@@ -584,17 +584,8 @@ FrameResult CeresPoseSolver::Solve(const FrameObservations& obs, const Eigen::Ve
   r.frame = obs.frame;
   const double outlier_m = 3 * opt_.flag_rms_m;
   const int markers = DistinctMarkers(s_, obs);
-  if (markers < opt_.min_markers) {
-    const ResidualStats st = ComputeResidualStats(s_, initial, obs, outlier_m);
-    r.pose = initial;
-    r.flagged = true;
-    r.flag_reason = "too few markers (" + std::to_string(markers) + " < " +
-                    std::to_string(opt_.min_markers) + ")";
-    r.rms_m = st.rms_m;
-    r.max_m = st.max_m;
-    r.outliers = st.outliers;
-    return r;
-  }
+  if (markers < opt_.min_markers)
+    return TooFewMarkers(s_, obs, initial, markers, opt_.min_markers, outlier_m);
   const Eigen::VectorXd& hint = previous.size() == n ? previous : initial;
   motion_on_ = previous.size() == n ? 1.0 : 0.0;
   LoadPose(initial, params_.data());

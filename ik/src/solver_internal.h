@@ -201,6 +201,12 @@ int DistinctMarkers(const Skeleton& s, const FrameObservations& obs);
 double MedianDistance(const Skeleton& s, const Eigen::VectorXd& pose, const FrameObservations& obs);
 ResidualStats ComputeResidualStats(const Skeleton& s, const Eigen::VectorXd& pose,
                                    const FrameObservations& obs, double outlier_m);
+
+// The flagged result of a frame with fewer than `min_markers` distinct tags: the warm start
+// `initial`, with its residuals against the observations.
+FrameResult TooFewMarkers(const Skeleton& s, const FrameObservations& obs,
+                          const Eigen::VectorXd& initial, int markers, int min_markers,
+                          double outlier_m);
 // Empty when the frame passes: enough inlier markers, at most a quarter of the observations
 // outlying, and an inlier RMS of at most flag_rms_m.
 std::string FlagReason(const ResidualStats& st, int min_markers, double flag_rms_m);
