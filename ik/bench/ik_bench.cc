@@ -1,13 +1,21 @@
 // Benchmarks of the ik module on the lecture notes' leg (11 DOFs, 9 tags, 36 corners):
 // forward kinematics, one IK frame by Ceres (analytic and automatic derivatives) and by
-// gradient descent, and whole sequences with their accuracy against truth as counters.
+// gradient descent, and whole sequences (per-frame and smoothed) with their accuracy
+// against truth as counters. The same for subjects read from subject.json files named by
+// environment variables (ik cannot depend on datasets-synthetic), e.g. the horse:
+//   build/muybridge synth --scene horse-gallop --frames 2 --out /tmp/h
+//   MUYBRIDGE_BENCH_HORSE=/tmp/h/subject.json build/muybridge_ik_bench
+// (MUYBRIDGE_BENCH_HUMAN likewise), driven by a synthetic 2 Hz motion of every DOF within its
+// limits, observed exactly plus 0.5 mm noise.
 //   build/muybridge_ik_bench [--benchmark_filter=...]
 #include <benchmark/benchmark.h>
 
+#include <cstdlib>
 #include <random>
 
 #include "leg_fixture.h"
 #include "muybridge/ik/kinematics.h"
+#include "muybridge/ik/smoothing.h"
 #include "muybridge/ik/solver.h"
 #include "solver_internal.h"
 
@@ -22,18 +30,44 @@ using testing::Synthesize;
 constexpr int kFrames = 60;
 
 struct Take {
-  Skeleton s = MakeLeg();
+  Skeleton s;
   std::vector<Eigen::VectorXd> truth;
   std::vector<FrameObservations> frames;
-  explicit Take(double noise_m) {
-    truth = GaitPoses(s, kFrames);
+  Take(Skeleton skeleton, std::vector<Eigen::VectorXd> poses, double noise_m)
+      : s(std::move(skeleton)), truth(std::move(poses)) {
     std::mt19937 rng(2024);
-    for (int f = 0; f < kFrames; ++f) {
-      frames.push_back(Synthesize(s, truth[f], f));
+    for (size_t f = 0; f < truth.size(); ++f) {
+      frames.push_back(Synthesize(s, truth[f], static_cast<int>(f)));
       AddNoise(&frames.back(), noise_m, &rng);
     }
   }
+  explicit Take(double noise_m) : Take(MakeLeg(), GaitPoses(MakeLeg(), kFrames), noise_m) {}
 };
+
+// A 2 Hz motion of every rotational DOF of any subject, within its limits: about a centre
+// a quarter of the range inside the limits, amplitude a fifth of the range (at most 0.5 rad,
+// 0.15 for the root), phases spread over the DOFs; the root at its rest position with a bob.
+std::vector<Eigen::VectorXd> SubjectPoses(const Skeleton& s, int frames, double fps = 60) {
+  std::vector<Eigen::VectorXd> poses;
+  for (int f = 0; f < frames; ++f) {
+    const double t = f / fps, w = 2 * M_PI * 2.0;
+    Eigen::VectorXd q = Eigen::VectorXd::Zero(s.num_dofs());
+    q.head<3>() = s.joints[0].offset + Eigen::Vector3d(0, 0.03 * std::sin(2 * w * t), 0);
+    for (size_t ji = 0; ji < s.joints.size(); ++ji) {
+      const Joint& j = s.joints[ji];
+      const int o = s.dof_offset(static_cast<int>(ji));
+      for (int k = 0; k < RotationDofs(j.type); ++k) {
+        const double lo = j.limits[k].lower, hi = j.limits[k].upper, range = hi - lo;
+        const double c = std::clamp(0.0, lo + 0.25 * range, hi - 0.25 * range);
+        const double a = std::min(0.2 * range, ji == 0 ? 0.15 : 0.5);
+        q[o + k] = c + a * std::sin(w * t + 1.3 * (o + k));
+      }
+    }
+    internal::ClampToLimits(s, &q);
+    poses.push_back(q);
+  }
+  return poses;
+}
 
 const Take& NoisyTake() {
   static const Take take(0.001);
@@ -54,8 +88,8 @@ void BM_ForwardKinematics(benchmark::State& state) {
 BENCHMARK(BM_ForwardKinematics);
 
 // One frame, warm-started from the previous frame's true pose (what a sequence passes).
-void SolveFrames(benchmark::State& state, PoseSolver& solver) {
-  const Take& take = NoisyTake();
+void SolveFrames(benchmark::State& state, PoseSolver& solver, const Take& take = NoisyTake()) {
+  const int frames = static_cast<int>(take.frames.size());
   int f = 1;
   long iterations = 0, solves = 0;
   for (auto _ : state) {
@@ -63,7 +97,7 @@ void SolveFrames(benchmark::State& state, PoseSolver& solver) {
     benchmark::DoNotOptimize(r.pose.data());
     iterations += r.iterations;
     ++solves;
-    f = f + 1 < kFrames ? f + 1 : 1;
+    f = f + 1 < frames ? f + 1 : 1;
   }
   state.counters["iterations"] = static_cast<double>(iterations) / solves;
 }
@@ -88,24 +122,32 @@ BENCHMARK(BM_GradientDescentFrame)->Unit(benchmark::kMicrosecond);
 
 // The whole take through SolveSequence, as `muybridge solve` runs it; counters: ms per
 // frame, and against truth the largest DOF error (degrees) and the RMS geodesic joint error.
-void SolveTake(benchmark::State& state, bool ceres) {
-  const Take take(state.range(0) * 1e-3);
+void SolveTake(benchmark::State& state, const Take& take, bool ceres, bool smooth) {
   auto solver = ceres ? MakeCeresSolver(take.s, IkOptions{})
                       : MakeGradientDescentSolver(take.s, GradientDescentOptions{});
+  const int frames = static_cast<int>(take.frames.size());
   std::vector<FrameResult> res;
-  IkSummary summary;
+  IkSummary summary, smooth_summary;
   double seconds = 0;
   long runs = 0;
   for (auto _ : state) {
     res = SolveSequence(take.s, *solver, take.frames, &summary);
     seconds += summary.total_seconds;
+    if (smooth) {
+      res = SmoothSequence(take.s, IkOptions{}, SmoothingOptions{}, take.frames, res,
+                           &smooth_summary);
+      seconds += smooth_summary.total_seconds;
+    }
     ++runs;
   }
   double worst = 0, sum2 = 0;
-  int n = 0;
-  for (int f = 0; f < kFrames; ++f) {
+  int n = 0, solved = 0;
+  for (int f = 0; f < frames; ++f) {
     if (res[f].flagged) continue;
-    worst = std::max(worst, (res[f].pose - take.truth[f]).tail(8).cwiseAbs().maxCoeff());
+    ++solved;
+    worst = std::max(worst, (res[f].pose - take.truth[f]).tail(res[f].pose.size() - 3)
+                                .cwiseAbs()
+                                .maxCoeff());
     for (size_t j = 0; j < take.s.joints.size(); ++j) {
       const int o = take.s.dof_offset(static_cast<int>(j));
       const double e =
@@ -115,19 +157,72 @@ void SolveTake(benchmark::State& state, bool ceres) {
       ++n;
     }
   }
-  state.counters["ms_per_frame"] = 1000 * seconds / (runs * kFrames);  // wall clock, as the report
-  state.counters["solved"] = summary.solved;
+  state.counters["ms_per_frame"] = 1000 * seconds / (runs * frames);  // wall clock, as the report
+  state.counters["solved"] = solved;
   state.counters["max_dof_err_deg"] = worst * 180 / M_PI;
   state.counters["joint_rmse_deg"] = n ? std::sqrt(sum2 / n) * 180 / M_PI : 0;
   state.counters["iterations"] = summary.mean_iterations;
 }
-void BM_CeresSequence(benchmark::State& state) { SolveTake(state, true); }
-void BM_GradientDescentSequence(benchmark::State& state) { SolveTake(state, false); }
+void BM_CeresSequence(benchmark::State& state) {
+  SolveTake(state, Take(state.range(0) * 1e-3), true, false);
+}
+void BM_CeresSmoothedSequence(benchmark::State& state) {
+  SolveTake(state, Take(state.range(0) * 1e-3), true, true);
+}
+void BM_GradientDescentSequence(benchmark::State& state) {
+  SolveTake(state, Take(state.range(0) * 1e-3), false, false);
+}
 // Argument: marker noise in millimetres (σ per coordinate).
-BENCHMARK(BM_CeresSequence)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_CeresSequence)->Arg(0)->Arg(1)->Arg(3)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_CeresSmoothedSequence)->Arg(0)->Arg(1)->Arg(3)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_GradientDescentSequence)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+
+// The benchmarks above for a subject.json (FK, one frame by Ceres and by gradient descent,
+// the take per-frame and smoothed), registered under `name`.
+void RegisterSubject(const std::string& name, const std::string& path) {
+  auto take = std::make_shared<Take>(ReadSubject(path), SubjectPoses(ReadSubject(path), kFrames),
+                                     0.0005);
+  benchmark::RegisterBenchmark(("BM_ForwardKinematics/" + name).c_str(),
+                               [take](benchmark::State& state) {
+                                 std::vector<Frame<double>> fr;
+                                 int f = 0;
+                                 for (auto _ : state) {
+                                   ForwardKinematics<double>(take->s, take->truth[f].data(), &fr);
+                                   const auto c = MarkerCornersInWorld(take->s, fr);
+                                   benchmark::DoNotOptimize(c.data());
+                                   f = (f + 1) % kFrames;
+                                 }
+                               });
+  benchmark::RegisterBenchmark(("BM_CeresFrame/" + name).c_str(), [take](benchmark::State& st) {
+    auto solver = MakeCeresSolver(take->s, IkOptions{});
+    SolveFrames(st, *solver, *take);
+  })->Unit(benchmark::kMicrosecond);
+  benchmark::RegisterBenchmark(("BM_GradientDescentFrame/" + name).c_str(),
+                               [take](benchmark::State& st) {
+                                 auto solver =
+                                     MakeGradientDescentSolver(take->s, GradientDescentOptions{});
+                                 SolveFrames(st, *solver, *take);
+                               })
+      ->Unit(benchmark::kMicrosecond)
+      ->Iterations(20);
+  benchmark::RegisterBenchmark(("BM_CeresSequence/" + name).c_str(),
+                               [take](benchmark::State& st) { SolveTake(st, *take, true, false); })
+      ->Unit(benchmark::kMillisecond);
+  benchmark::RegisterBenchmark(("BM_CeresSmoothedSequence/" + name).c_str(),
+                               [take](benchmark::State& st) { SolveTake(st, *take, true, true); })
+      ->Unit(benchmark::kMillisecond);
+}
 
 }  // namespace
 }  // namespace muybridge::ik
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  for (const auto& [name, env] : {std::pair<const char*, const char*>{"horse", "MUYBRIDGE_BENCH_HORSE"},
+                                  {"human", "MUYBRIDGE_BENCH_HUMAN"}})
+    if (const char* path = std::getenv(env)) muybridge::ik::RegisterSubject(name, path);
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

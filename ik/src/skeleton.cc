@@ -107,6 +107,42 @@ static bool ValidOrder(const std::string& o, size_t n) {
   return true;
 }
 
+Eigen::Vector3d BoneAxis(const Skeleton& s, int joint) {
+  for (int c : s.Children(joint))
+    if (s.joints[c].offset.norm() > 1e-9) return s.joints[c].offset.normalized();
+  const Box& b = s.joints[joint].body;
+  if (!b.empty() && b.center.norm() > 1e-9) return b.center.normalized();
+  return Eigen::Vector3d::UnitY();
+}
+
+void SwingTwistAngles(const Eigen::Quaterniond& q, const Eigen::Vector3d& axis, double* swing,
+                      double* twist) {
+  const Eigen::Quaterniond u = q.normalized();
+  // q·axis = swing·axis (the twist keeps the axis), and the swing axis is perpendicular to it.
+  const double c = std::clamp(axis.dot(u * axis), -1.0, 1.0);
+  if (swing) *swing = std::acos(c);
+  if (twist) *twist = std::remainder(2 * std::atan2(u.vec().dot(axis), u.w()), 2 * M_PI);
+}
+
+Eigen::Quaterniond ClampSwingTwist(const Eigen::Quaterniond& q, const Eigen::Vector3d& axis,
+                                   double swing_limit, double twist_limit) {
+  const Eigen::Quaterniond u = q.normalized();
+  double swing, twist;
+  SwingTwistAngles(u, axis, &swing, &twist);
+  const bool swing_out = swing_limit >= 0 && swing > swing_limit;
+  const bool twist_out = twist_limit >= 0 && std::abs(twist) > twist_limit;
+  if (!swing_out && !twist_out) return u;
+  const Eigen::Quaterniond t(Eigen::AngleAxisd(twist, axis));
+  Eigen::Quaterniond sw = u * t.conjugate();
+  if (swing_out) {
+    Eigen::Vector3d sa = axis.cross(u * axis);
+    if (sa.norm() < 1e-12) sa = axis.unitOrthogonal();  // swung by pi: any perpendicular axis
+    sw = Eigen::Quaterniond(Eigen::AngleAxisd(swing_limit, sa.normalized()));
+  }
+  const double t_clamped = twist_out ? std::copysign(twist_limit, twist) : twist;
+  return (sw * Eigen::Quaterniond(Eigen::AngleAxisd(t_clamped, axis))).normalized();
+}
+
 void Skeleton::Validate(const std::string& where) const {
   if (joints.empty()) throw Error(where + ": skeleton has no joints");
   if (joints[0].parent != -1 || joints[0].type != JointType::kFree)
@@ -128,6 +164,11 @@ void Skeleton::Validate(const std::string& where) const {
       throw Error(where + ": joint '" + j.name + "' needs one limit per rotational DOF");
     for (const auto& l : j.limits)
       if (!(l.lower <= l.upper)) throw Error(where + ": joint '" + j.name + "' has a limit with lower > upper");
+    if ((j.swing_limit >= 0 || j.twist_limit >= 0) && j.type != JointType::kSocket)
+      throw Error(where + ": joint '" + j.name + "' has a swing/twist limit but is not a socket");
+    if (j.swing_limit > M_PI || j.twist_limit > M_PI || std::isnan(j.swing_limit) ||
+        std::isnan(j.twist_limit))
+      throw Error(where + ": joint '" + j.name + "' has a swing/twist limit outside [0, 180] degrees");
   }
   std::set<int> ids;
   for (const auto& m : markers) {
@@ -203,6 +244,10 @@ Skeleton ReadSubject(const fs::path& path) {
     } else {
       jt.limits.assign(n, DofLimit{});
     }
+    if (jj.contains("swing_limit_deg"))
+      jt.swing_limit = JsonGet<double>(jj, "swing_limit_deg", path) * M_PI / 180;
+    if (jj.contains("twist_limit_deg"))
+      jt.twist_limit = JsonGet<double>(jj, "twist_limit_deg", path) * M_PI / 180;
     if (jj.contains("body")) {
       jt.body.center = Vec3From(jj["body"], "center", path, Eigen::Vector3d::Zero());
       jt.body.size = Vec3From(jj["body"], "size", path, Eigen::Vector3d::Zero());
@@ -247,6 +292,8 @@ void WriteSubject(const fs::path& path, const Skeleton& s) {
     json lim = json::array();
     for (const auto& l : jt.limits) lim.push_back({l.lower * 180 / M_PI, l.upper * 180 / M_PI});
     jj["limits_deg"] = lim;
+    if (jt.swing_limit >= 0) jj["swing_limit_deg"] = jt.swing_limit * 180 / M_PI;
+    if (jt.twist_limit >= 0) jj["twist_limit_deg"] = jt.twist_limit * 180 / M_PI;
     if (!jt.body.empty()) jj["body"] = {{"center", VecTo(jt.body.center)}, {"size", VecTo(jt.body.size)}};
     j["joints"].push_back(jj);
   }

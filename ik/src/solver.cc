@@ -25,6 +25,7 @@ bool IkOptions::IsValid(std::string* error) const {
   if (!(motion_weight >= 0)) return fail("motion_weight must be >= 0");
   if (!(translation_motion_scale >= 0)) return fail("translation_motion_scale must be >= 0");
   if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (!(function_tolerance > 0)) return fail("function_tolerance must be > 0");
   if (min_markers < 1) return fail("min_markers must be >= 1");
   if (!(flag_rms_m > 0)) return fail("flag_rms_m must be > 0");
   if (num_threads < 1) return fail("num_threads must be >= 1");
@@ -127,6 +128,77 @@ Eigen::Vector3d EulerDofsWithinLimits(const Joint& j, const Eigen::Matrix3d& M,
   e = ChooseEulerWithinLimits(j.order, e, j.limits.data(), h);
   for (int i = 0; i < 3; ++i) e[i] = std::clamp(e[i], j.limits[i].lower, j.limits[i].upper);
   return e;
+}
+
+Eigen::Vector3d SocketDofsWithinLimits(const Joint& j, const Eigen::Vector3d& bone_axis,
+                                       const Eigen::Matrix3d& M, const double* hint) {
+  if (!j.has_swing_twist_limit()) return EulerDofsWithinLimits(j, M, hint);
+  Eigen::Quaterniond q(M);
+  Eigen::Vector3d e;
+  for (int round = 0; round < 20; ++round) {
+    q = ClampSwingTwist(q, bone_axis, j.swing_limit, j.twist_limit);
+    e = EulerDofsWithinLimits(j, q.toRotationMatrix(), hint);
+    if (SwingTwistViolation(j, bone_axis, e.data()) < 1e-9) break;
+    q = Eigen::Quaterniond(JointMotion<double>(j, e.data()));
+  }
+  return e;
+}
+
+double SwingTwistViolation(const Joint& j, const Eigen::Vector3d& bone_axis, const double* dofs) {
+  if (!j.has_swing_twist_limit()) return 0;
+  double swing, twist;
+  SwingTwistAngles(Eigen::Quaterniond(JointMotion<double>(j, dofs)), bone_axis, &swing, &twist);
+  double v = 0;
+  if (j.swing_limit >= 0) v = std::max(v, swing - j.swing_limit);
+  if (j.twist_limit >= 0) v = std::max(v, std::abs(twist) - j.twist_limit);
+  return v;
+}
+
+BlockLayout::BlockLayout(const Skeleton& s) {
+  for (const auto& j : s.joints) {
+    offset.push_back(size);
+    size += ParameterBlockSize(j.type);
+  }
+}
+
+void PoseToBlocks(const Skeleton& s, const BlockLayout& layout, const Eigen::VectorXd& pose,
+                  double* blocks) {
+  for (int i = 0; i < 3; ++i) blocks[i] = pose[i];
+  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
+    const Joint& j = s.joints[ji];
+    const double* dofs = pose.data() + s.dof_offset(static_cast<int>(ji));
+    double* b = blocks + layout.offset[ji];
+    if (IsQuaternionJoint(j.type)) {
+      Eigen::Map<Eigen::Quaterniond> q(b);
+      q = Eigen::Quaterniond(JointMotion<double>(j, dofs)).normalized();
+    } else {
+      for (int k = 0; k < RotationDofs(j.type); ++k)
+        b[k] = std::clamp(dofs[k], j.limits[k].lower, j.limits[k].upper);
+    }
+  }
+}
+
+Eigen::VectorXd BlocksToPose(const Skeleton& s, const BlockLayout& layout, const double* blocks,
+                             const Eigen::VectorXd& hint) {
+  Eigen::VectorXd pose(s.num_dofs());
+  for (int i = 0; i < 3; ++i) pose[i] = blocks[i];
+  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
+    const Joint& j = s.joints[ji];
+    const int o = s.dof_offset(static_cast<int>(ji));
+    const double* b = blocks + layout.offset[ji];
+    if (IsQuaternionJoint(j.type)) {
+      const Eigen::Matrix3d M =
+          Eigen::Map<const Eigen::Quaterniond>(b).normalized().toRotationMatrix();
+      pose.segment<3>(o) =
+          j.has_swing_twist_limit()
+              ? SocketDofsWithinLimits(j, BoneAxis(s, static_cast<int>(ji)), M, hint.data() + o)
+              : EulerDofsWithinLimits(j, M, hint.data() + o);
+    } else {
+      for (int k = 0; k < RotationDofs(j.type); ++k)
+        pose[o + k] = std::clamp(b[k], j.limits[k].lower, j.limits[k].upper);
+    }
+  }
+  return pose;
 }
 
 std::vector<ChainLink> MakeChain(const Skeleton& s, int segment) {
@@ -237,6 +309,14 @@ void ClampToLimits(const Skeleton& s, Eigen::VectorXd* pose) {
     const int o = s.dof_offset(static_cast<int>(ji));
     for (int k = 0; k < RotationDofs(j.type); ++k)
       (*pose)[o + k] = std::clamp((*pose)[o + k], j.limits[k].lower, j.limits[k].upper);
+    if (j.has_swing_twist_limit()) {
+      const Eigen::Vector3d axis = BoneAxis(s, static_cast<int>(ji));
+      if (SwingTwistViolation(j, axis, pose->data() + o) > 0) {
+        const Eigen::Vector3d hint = pose->segment<3>(o);
+        pose->segment<3>(o) =
+            SocketDofsWithinLimits(j, axis, JointMotion<double>(j, pose->data() + o), hint.data());
+      }
+    }
   }
 }
 
@@ -310,13 +390,26 @@ std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
   bool have_last = false;
   long iterations = 0;
   int solved = 0;
-  for (const auto& f : frames) {
+  Eigen::VectorXd before_last;
+  int last_frame = -2, before_last_frame = -2;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const auto& f = frames[i];
     // Before the first solved frame there is no previous pose to stay near.
-    FrameResult r = have_last ? solver.Solve(f, last, last)
+    // Warm start: the last two solved frames' velocity carried on (constant velocity) when
+    // they are this frame's two predecessors, else the last solved pose. On the horse take
+    // this saved a tenth of the iterations; `previous` stays the last pose.
+    Eigen::VectorXd warm = last;
+    if (have_last && before_last_frame == last_frame - 1 && last_frame == static_cast<int>(i) - 1)
+      warm = 2 * last - before_last;
+    FrameResult r = have_last ? solver.Solve(f, warm, last)
                               : solver.Solve(f, InitialPose(s, f), Eigen::VectorXd());
     iterations += r.iterations;
+    if (r.flagged && have_last) r.pose = last;  // not the extrapolation: nothing is invented
     if (!r.flagged) {
+      before_last = last;
+      before_last_frame = last_frame;
       last = r.pose;
+      last_frame = static_cast<int>(i);
       have_last = true;
       ++solved;
     }

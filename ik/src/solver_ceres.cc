@@ -178,6 +178,95 @@ class LinearMotionCost : public ceres::CostFunction {
 };
 }  // namespace
 
+namespace {
+struct SwingTwistLimit {
+  Eigen::Vector3d axis;
+  double swing_limit, twist_limit, weight;
+  template <typename T>
+  bool operator()(const T* p, T* r) const {
+    using std::atan2;
+    using std::sqrt;
+    Eigen::Quaternion<T> q(p[3], p[0], p[1], p[2]);
+    const T n = sqrt(q.squaredNorm());
+    q.coeffs() /= n;
+    if (q.w() < T(0.0)) q.coeffs() = -q.coeffs();
+    r[0] = r[1] = T(0.0);
+    const Vec3<T> a = axis.cast<T>();
+    const Vec3<T> qa = q * a;
+    if (swing_limit >= 0) {
+      // swing = atan2(|a × q·a|, a · q·a): no acos at the cone's axis.
+      const Vec3<T> c = a.cross(qa);
+      const T sn = c.squaredNorm();
+      if (sn > T(1e-30)) {
+        const T swing = atan2(sqrt(sn), a.dot(qa));
+        if (swing > T(swing_limit)) r[0] = weight * (swing - T(swing_limit));
+      }
+    }
+    if (twist_limit >= 0) {
+      const T twist = T(2.0) * atan2(q.vec().dot(a), q.w());  // w >= 0: within [-pi, pi]
+      if (twist > T(twist_limit)) r[1] = weight * (twist - T(twist_limit));
+      if (twist < T(-twist_limit)) r[1] = weight * (twist + T(twist_limit));
+    }
+    return true;
+  }
+};
+
+struct QuaternionAcceleration {
+  double weight;
+  template <typename T>
+  static void Log(const Eigen::Quaternion<T>& d, T* aa) {
+    const T wxyz[4] = {d.w(), d.x(), d.y(), d.z()};
+    ceres::QuaternionToAngleAxis(wxyz, aa);  // the shorter way round
+  }
+  template <typename T>
+  bool operator()(const T* p0, const T* p1, const T* p2, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> q0(p0), q1(p1), q2(p2);
+    T a[3], b[3];
+    Log<T>(q0.conjugate() * q1, a);
+    Log<T>(q1.conjugate() * q2, b);
+    for (int i = 0; i < 3; ++i) r[i] = weight * (b[i] - a[i]);
+    return true;
+  }
+};
+
+class LinearAccelerationCost : public ceres::CostFunction {
+ public:
+  LinearAccelerationCost(int n, double weight) : n_(n), weight_(weight) {
+    set_num_residuals(n);
+    for (int k = 0; k < 3; ++k) mutable_parameter_block_sizes()->push_back(n);
+  }
+  bool Evaluate(double const* const* p, double* r, double** jacobians) const override {
+    static constexpr double kCoeff[3] = {1.0, -2.0, 1.0};
+    for (int i = 0; i < n_; ++i) r[i] = weight_ * (p[0][i] - 2 * p[1][i] + p[2][i]);
+    if (!jacobians) return true;
+    for (int k = 0; k < 3; ++k)
+      if (jacobians[k])
+        for (int i = 0; i < n_; ++i)
+          for (int j = 0; j < n_; ++j) jacobians[k][i * n_ + j] = i == j ? weight_ * kCoeff[k] : 0;
+    return true;
+  }
+
+ private:
+  int n_;
+  double weight_;
+};
+}  // namespace
+
+ceres::CostFunction* NewSwingTwistLimitCost(const Eigen::Vector3d& bone_axis, double swing_limit,
+                                            double twist_limit, double weight) {
+  return new ceres::AutoDiffCostFunction<SwingTwistLimit, 2, 4>(
+      new SwingTwistLimit{bone_axis.normalized(), swing_limit, twist_limit, weight});
+}
+
+ceres::CostFunction* NewLinearAccelerationCost(int n, double weight) {
+  return new LinearAccelerationCost(n, weight);
+}
+
+ceres::CostFunction* NewQuaternionAccelerationCost(double weight) {
+  return new ceres::AutoDiffCostFunction<QuaternionAcceleration, 3, 4, 4, 4>(
+      new QuaternionAcceleration{weight});
+}
+
 ceres::CostFunction* NewQuaternionMotionCost(const double* q_prev, double weight,
                                              const double* scale) {
   return new ceres::AutoDiffCostFunction<QuaternionMotion, 3, 4>(
@@ -299,6 +388,7 @@ class CeresPoseSolver : public PoseSolver {
   std::vector<int> block_offset_;      // per joint, into params_ / prev_
   std::vector<double> params_, prev_;  // [root t (3), each joint's block]
   std::vector<double> hints_;          // 3 per joint: previous Euler DOFs
+  std::vector<Eigen::Vector3d> bone_axis_;  // per joint (swing-twist limits)
   double motion_on_ = 1;               // 0: this frame has no previous pose
   std::vector<std::unique_ptr<ceres::Manifold>>
       manifolds_;  // outlive the problem (not owned by it)
@@ -329,6 +419,8 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
   params_.assign(size, 0.0);  // never resized: Ceres holds pointers into it
   prev_.assign(size, 0.0);
   hints_.assign(3 * s.joints.size(), 0.0);
+  for (size_t ji = 0; ji < s.joints.size(); ++ji)
+    bone_axis_.push_back(BoneAxis(s, static_cast<int>(ji)));
   saddle_subset_.assign(s.joints.size(), {nullptr, nullptr});
   for (size_t ji = 0; ji < s.joints.size(); ++ji)
     if (IsQuaternionJoint(s.joints[ji].type))
@@ -360,6 +452,10 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
         problem_->AddResidualBlock(
             new EulerLimitCost(j.order, j.limits, hints_.data() + 3 * ji, kLimitPenaltyWeight),
             nullptr, b);
+      if (j.has_swing_twist_limit())
+        problem_->AddResidualBlock(NewSwingTwistLimitCost(bone_axis_[ji], j.swing_limit,
+                                                          j.twist_limit, kLimitPenaltyWeight),
+                                   nullptr, b);
     } else {
       problem_->AddParameterBlock(b, bs);
       const int gradient_index = bounded_.empty() ? 0 : bounded_.back().gradient_index + 1;
@@ -389,14 +485,24 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
   tags_.resize(s.markers.size());
   seen_.resize(s.markers.size());
 
-  solver_options_.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+  // Each tag's residuals touch only its chain's blocks: for the horse (20 joints, 77 tags)
+  // sparse normal equations (Eigen's simplicial LDLT) were 4× faster per frame than
+  // DENSE_NORMAL_CHOLESKY (1.4 against 5.4 ms of CPU) and 1.7× faster than DENSE_QR; for the
+  // 4-joint leg dense is faster, so small problems stay dense.
+  const bool sparse = size > 40;
+  solver_options_.linear_solver_type =
+      sparse ? ceres::SPARSE_NORMAL_CHOLESKY : ceres::DENSE_NORMAL_CHOLESKY;
+  solver_options_.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
   solver_options_.max_num_iterations = opt_.max_iterations;
   solver_options_.num_threads = opt_.num_threads;
   solver_options_.logging_type = ceres::SILENT;
   solver_options_.minimizer_progress_to_stdout = false;
-  solver_options_.function_tolerance = 1e-10;
+  // A warm-started frame is within a few iterations of its minimum; relative cost changes
+  // below 1e-7 move markers by far less than their noise (tolerances of 1e-10 cost a third
+  // more iterations for no measurable accuracy).
+  solver_options_.function_tolerance = opt_.function_tolerance;
   solver_options_.gradient_tolerance = 1e-12;
-  solver_options_.parameter_tolerance = 1e-10;
+  solver_options_.parameter_tolerance = 1e-8;
   fixed_.assign(bounded_.size(), 0);
   if (!bounded_.empty()) {
     solver_options_.callbacks.push_back(&bound_hit_);
@@ -434,7 +540,7 @@ Eigen::VectorXd CeresPoseSolver::StorePose(const Eigen::VectorXd& hint) const {
     if (IsQuaternionJoint(j.type)) {
       const Eigen::Matrix3d M =
           Eigen::Map<const Eigen::Quaterniond>(b).normalized().toRotationMatrix();
-      pose.segment<3>(o) = EulerDofsWithinLimits(j, M, hint.data() + o);
+      pose.segment<3>(o) = SocketDofsWithinLimits(j, bone_axis_[ji], M, hint.data() + o);
     } else {
       for (int k = 0; k < RotationDofs(j.type); ++k)
         pose[o + k] = std::clamp(b[k], j.limits[k].lower, j.limits[k].upper);

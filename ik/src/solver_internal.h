@@ -86,6 +86,29 @@ Eigen::Vector3d ChooseEulerWithinLimits(const std::string& order, const Eigen::V
 // limits (so the result never breaks one).
 Eigen::Vector3d EulerDofsWithinLimits(const Joint& j, const Eigen::Matrix3d& M, const double* hint);
 
+// The DOFs of a socket's motion rotation M within both its Euler limits and its swing cone
+// and twist limit (about `bone_axis`): the swing-twist clamp and EulerDofsWithinLimits in
+// turn until both hold (the Euler clamp is last, so the Euler limits always hold exactly).
+// Without a swing/twist limit, EulerDofsWithinLimits.
+Eigen::Vector3d SocketDofsWithinLimits(const Joint& j, const Eigen::Vector3d& bone_axis,
+                                       const Eigen::Matrix3d& M, const double* hint);
+// How far a pose breaks joint j's swing cone and twist limit (radians, 0 inside).
+double SwingTwistViolation(const Joint& j, const Eigen::Vector3d& bone_axis, const double* dofs);
+
+// The Ceres parameter layout of a pose: [root translation (3), each joint's block]
+// (ParameterBlockSize), quaternions stored x, y, z, w.
+struct BlockLayout {
+  explicit BlockLayout(const Skeleton& s);
+  std::vector<int> offset;  // per joint
+  int size = 3;
+};
+// Writes a DOF vector as blocks (hinge and saddle angles clamped into their limits).
+void PoseToBlocks(const Skeleton& s, const BlockLayout& layout, const Eigen::VectorXd& pose,
+                  double* blocks);
+// The DOF vector of blocks, every limit held (Euler angles unwrapped towards `hint`).
+Eigen::VectorXd BlocksToPose(const Skeleton& s, const BlockLayout& layout, const double* blocks,
+                             const Eigen::VectorXd& hint);
+
 // One link of a chain root→segment as the marker cost sees it.
 struct ChainLink {
   JointType type = JointType::kSocket;
@@ -186,6 +209,20 @@ class EulerLimitCost : public ceres::SizedCostFunction<3, 4> {
   double weight_;
 };
 constexpr double kLimitPenaltyWeight = 10.0;  // per radian outside a socket limit
+
+// Swing cone and twist limit of a socket (quaternion block, x, y, z, w):
+//   weight · (swing − swing_limit)₊,  weight · (|twist| − twist_limit)₊
+// (skeleton.h's swing-twist decomposition about `bone_axis`; a negative limit: none).
+ceres::CostFunction* NewSwingTwistLimitCost(const Eigen::Vector3d& bone_axis, double swing_limit,
+                                            double twist_limit, double weight);
+
+// Temporal smoothing (smoothing.cc): the acceleration of a DOF block over three consecutive
+// frames. Plain parameters (root translation, hinge and saddle angles):
+//   weight · (x0 − 2·x1 + x2);
+// a quaternion joint: weight · (Log(q1⁻¹·q2) − Log(q0⁻¹·q1)), the change of its body-frame
+// rotation vector from one frame step to the next (zero at a constant angular velocity).
+ceres::CostFunction* NewLinearAccelerationCost(int n, double weight);
+ceres::CostFunction* NewQuaternionAccelerationCost(double weight);
 
 // Residual figures of a pose against one frame's observations.
 struct ResidualStats {

@@ -50,6 +50,15 @@ struct Joint {
   std::string order;                  // Euler order: 2 letters (saddle), 3 (socket, free)
   std::vector<DofLimit> limits;       // one per rotational DOF, in the order of the DOFs
   Box body;                           // optional shape
+  // Sockets only, optional (negative: none): with the motion rotation split as
+  // M = swing·twist, twist about the bone axis (BoneAxis) and swing about an axis
+  // perpendicular to it, |swing angle| <= swing_limit (a cone) and |twist angle| <=
+  // twist_limit, radians. They hold together with the Euler `limits`.
+  double swing_limit = -1;
+  double twist_limit = -1;
+  bool has_swing_twist_limit() const {
+    return type == JointType::kSocket && (swing_limit >= 0 || twist_limit >= 0);
+  }
 };
 
 // An AprilTag on a segment. The tag frame: origin at the tag's centre, x to the right of
@@ -88,6 +97,19 @@ class Skeleton {
   // Checks the model (tree order, orders, limits, unique names and tag ids); throws Error.
   void Validate(const std::string& where) const;
 };
+
+// The bone axis of joint j in its link frame (unit): towards its first child's origin, else
+// towards the centre of its body box, else +y.
+Eigen::Vector3d BoneAxis(const Skeleton& s, int joint);
+
+// The swing-twist decomposition of a rotation q = swing·twist, twist about the unit `axis`:
+// the swing angle (>= 0) and the signed twist angle, radians, both in [-pi, pi].
+void SwingTwistAngles(const Eigen::Quaterniond& q, const Eigen::Vector3d& axis, double* swing,
+                      double* twist);
+// q with its swing angle clamped to swing_limit and its twist angle to ±twist_limit (a
+// negative limit: unbounded), keeping the swing's axis and the twist's sign.
+Eigen::Quaterniond ClampSwingTwist(const Eigen::Quaterniond& q, const Eigen::Vector3d& axis,
+                                   double swing_limit, double twist_limit);
 
 // subject.json (docs/FORMATS.md). Throws Error naming the file on any problem.
 Skeleton ReadSubject(const std::filesystem::path& path);

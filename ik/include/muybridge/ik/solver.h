@@ -7,11 +7,14 @@
 // SO(3) as quaternions (ceres::EigenQuaternionManifold, stored x, y, z, w), so that no socket
 // sits on a singular Euler chart. rho is a Cauchy loss of scale robust_scale_m·sqrt(corners
 // of the tag), which treats a whole tag displaced by d like one corner displaced by d.
-// Socket (and root) Euler limits are a soft penalty on the Euler angles in the joint's order;
-// returned poses are converted back to Euler DOFs (unwrapped towards the previous pose) and
+// Socket (and root) Euler limits are a soft penalty on the Euler angles in the joint's order,
+// and a socket's swing cone and twist limit (Joint::swing_limit, twist_limit) a soft penalty
+// on its swing-twist decomposition; returned poses are converted back to Euler DOFs
+// (unwrapped towards the previous pose), projected onto the cone and twist range and
 // clamped, so no returned pose breaks a limit. One residual block per observed tag, over the
 // parameter blocks of the chain root→segment only, with analytic Jacobians (3× faster than
 // DynamicAutoDiffCostFunction here; both are checked against each other in the tests).
+// Normal equations are sparse (Eigen) for skeletons of more than 40 parameters, dense below.
 // Hinge/saddle angles that reach a bound are held there and released when the gradient
 // points back inside (an active set: Ceres' projected steps stall on an active bound), and
 // from a far warm start the Cauchy scale is graduated down from the median corner distance.
@@ -52,6 +55,8 @@ struct IkOptions {
   double translation_motion_scale = 1.0;
   // Solver iterations per frame.
   int max_iterations = 50;
+  // Ceres' function_tolerance (relative cost change that ends a frame's solve).
+  double function_tolerance = 1e-7;
   // A frame is flagged when fewer than this many distinct markers are observed (a rigid
   // segment needs a tag; the whole body needs enough constraints).
   int min_markers = 3;
@@ -129,8 +134,9 @@ std::unique_ptr<PoseSolver> MakeGradientDescentSolver(const Skeleton& s,
 Eigen::VectorXd InitialPose(const Skeleton& s, const FrameObservations& obs);
 
 // Solves every frame in order, each warm-started from the last solved one (previous = that
-// pose); until a frame is solved, from InitialPose with no previous pose. Frames with no
-// usable observations are flagged. Fills `summary`.
+// pose) carried on at the velocity of the last two when they are the frame's immediate
+// predecessors; until a frame is solved, from InitialPose with no previous pose. Frames with
+// no usable observations are flagged (their pose: the last solved one). Fills `summary`.
 std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
                                        const std::vector<FrameObservations>& frames,
                                        IkSummary* summary);

@@ -1,0 +1,78 @@
+// Subject calibration (issue 5): a real subject differs from the template. CalibrateSubject
+// estimates, from the take itself, each segment's length and where each marker sits on its
+// segment, by one batch Ceres problem over a well-spread subset of frames:
+//
+//   unknowns   the poses of the chosen frames (parameterised as the marker solver's),
+//              a length scale s_j per joint offset (offset_j = s_j · template offset_j:
+//              the offset keeps its template direction), each marker's position on its
+//              segment and, optionally, its rotation (a unit quaternion);
+//   cost       sum over frames and observed tags rho(sum of weight·|x_model − x_observed|²)
+//              (Cauchy, scale robust_scale_m·sqrt(corners), as the marker solver's)
+//              + length prior      (length_prior_weight · (s_j − 1)·|template offset_j|)²
+//              + position prior    (marker_position_prior_weight · |p_m − p_template|)²
+//              + rotation prior    (marker_rotation_prior_weight · angle(q_template⁻¹ q_m))².
+//
+// Observability. With a tag on both sides of a joint in varied poses, the joint centre (hence
+// the length of the offset to it, and the marker positions relative to it) is determined by
+// the relative motion of the two segments; a joint that barely moves in the chosen frames
+// leaves its centre (length) trading against the marker positions along the segment, and the
+// priors decide. Marker positions on the root segment are only defined up to the root pose
+// (a rigid shift of all of them is absorbed by the root translation): the prior fixes that
+// gauge. Offsets of joints with no tag on or below them are not observable: kept at 1.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "muybridge/ik/skeleton.h"
+#include "muybridge/ik/solver.h"
+
+namespace muybridge::ik {
+
+struct SubjectCalibrationOptions {
+  int frames = 30;          // frames used (fewer when the take has fewer usable ones)
+  int min_markers = 4;      // a frame is a candidate with at least this many distinct tags
+  double robust_scale_m = 0.01;
+  // Prior weights, relative to one corner residual (metres): per metre of length change, per
+  // metre of marker displacement, per radian of marker rotation.
+  double length_prior_weight = 0.3;
+  double marker_position_prior_weight = 0.3;
+  double marker_rotation_prior_weight = 0.01;
+  bool estimate_marker_rotation = true;
+  double min_scale = 0.6, max_scale = 1.6;  // bounds of every length scale
+  int max_iterations = 100;
+  int num_threads = 1;
+  bool IsValid(std::string* error) const;
+};
+
+struct SubjectCalibrationSummary {
+  int iterations = 0;
+  double initial_cost = 0, final_cost = 0;
+  std::vector<int> frames_used;      // frame numbers (FrameObservations::frame)
+  std::vector<double> length_scale;  // per joint: found scale of its offset (1: root, fixed)
+  std::vector<char> length_estimated;  // per joint: 1 when its scale was a free unknown
+  std::vector<double> marker_shift_m;  // per marker: |p_found − p_template|
+  std::string message;                 // Ceres' termination message
+  std::string BriefReport() const;
+};
+
+// Indices into `frames` of up to `count` frames chosen for pose diversity among those with at
+// least `min_markers` distinct usable tags: farthest-point sampling on the poses' rotational
+// DOFs (root orientation and joint angles), starting from the candidate farthest from their
+// mean. Returned in increasing order.
+std::vector<int> SelectCalibrationFrames(const Skeleton& s,
+                                         const std::vector<FrameObservations>& frames,
+                                         const std::vector<Eigen::VectorXd>& poses, int count,
+                                         int min_markers);
+
+// The calibrated subject: the template with its offsets scaled and its markers moved (and
+// turned). `initial_poses` holds a warm start per frame (same length as `frames`: usually a
+// marker solve with the template; unsolved frames may hold an empty vector and are skipped).
+// Throws Error when no frame is usable. Bodies (Box) are left as they are.
+Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservations>& frames,
+                          const std::vector<Eigen::VectorXd>& initial_poses,
+                          const SubjectCalibrationOptions& options,
+                          SubjectCalibrationSummary* summary);
+
+}  // namespace muybridge::ik

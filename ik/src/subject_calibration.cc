@@ -1,0 +1,351 @@
+// Subject calibration: the batch Ceres problem of subject_calibration.h.
+#include "muybridge/ik/subject_calibration.h"
+
+#include <ceres/ceres.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <set>
+#include <sstream>
+
+#include "muybridge/capture/io.h"
+#include "muybridge/ik/kinematics.h"
+#include "solver_internal.h"
+
+namespace muybridge::ik {
+
+bool SubjectCalibrationOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = "SubjectCalibrationOptions: " + m;
+    return false;
+  };
+  if (frames < 1) return fail("frames must be >= 1");
+  if (min_markers < 1) return fail("min_markers must be >= 1");
+  if (!(robust_scale_m > 0)) return fail("robust_scale_m must be > 0");
+  if (!(length_prior_weight >= 0)) return fail("length_prior_weight must be >= 0");
+  if (!(marker_position_prior_weight >= 0))
+    return fail("marker_position_prior_weight must be >= 0");
+  if (!(marker_rotation_prior_weight >= 0))
+    return fail("marker_rotation_prior_weight must be >= 0");
+  if (!(min_scale > 0 && min_scale < 1 && max_scale > 1))
+    return fail("need 0 < min_scale < 1 < max_scale");
+  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (num_threads < 1) return fail("num_threads must be >= 1");
+  return true;
+}
+
+std::string SubjectCalibrationSummary::BriefReport() const {
+  std::ostringstream o;
+  o << "subject calibration: " << frames_used.size() << " frames, " << iterations
+    << " iterations, cost " << FormatDouble(initial_cost, 4) << " -> "
+    << FormatDouble(final_cost, 4);
+  double worst = 0;
+  for (size_t j = 0; j < length_scale.size(); ++j)
+    if (length_estimated[j]) worst = std::max(worst, std::abs(length_scale[j] - 1));
+  o << ", largest length change " << FormatDouble(100 * worst, 3) << " %";
+  return o.str();
+}
+
+namespace {
+
+using internal::ChainLink;
+
+// Corner residuals of one observed tag in one frame, 3 per corner, over
+//   [root translation (3), each chain joint's pose block, each chain joint's length scale
+//    after the root (1), marker position (3), marker rotation (4, x y z w)].
+struct CalibrationFunctor {
+  std::vector<ChainLink> chain;
+  std::vector<Eigen::Vector3d> corners_in_tag;
+  std::vector<Eigen::Vector3d> observed;
+  std::vector<double> sqrt_weights;
+  template <typename T>
+  bool operator()(T const* const* p, T* r) const {
+    const size_t n = chain.size();
+    Mat3<T> R = internal::LinkRotation<T>(chain[0], p[1]);
+    Vec3<T> t(p[0][0], p[0][1], p[0][2]);
+    for (size_t k = 1; k < n; ++k) {
+      const T scale = p[n + k][0];
+      t = t + R * (chain[k].offset.cast<T>() * scale);
+      R = R * internal::LinkRotation<T>(chain[k], p[k + 1]);
+    }
+    const T* pos = p[2 * n + 0];
+    const Eigen::Map<const Eigen::Quaternion<T>> q(p[2 * n + 1]);
+    const Vec3<T> position(pos[0], pos[1], pos[2]);
+    for (size_t c = 0; c < corners_in_tag.size(); ++c) {
+      const Vec3<T> x_seg = position + q * corners_in_tag[c].cast<T>();
+      const Vec3<T> x = R * x_seg + t;
+      for (int a = 0; a < 3; ++a) r[3 * c + a] = sqrt_weights[c] * (x[a] - observed[c][a]);
+    }
+    return true;
+  }
+};
+constexpr int kStride = 8;
+
+struct LengthPrior {
+  double weight_times_length;
+  template <typename T>
+  bool operator()(const T* s, T* r) const {
+    r[0] = weight_times_length * (s[0] - 1.0);
+    return true;
+  }
+};
+
+struct PositionPrior {
+  Eigen::Vector3d p0;
+  double weight;
+  template <typename T>
+  bool operator()(const T* p, T* r) const {
+    for (int a = 0; a < 3; ++a) r[a] = weight * (p[a] - p0[a]);
+    return true;
+  }
+};
+
+int BlockSize(JointType t) { return internal::ParameterBlockSize(t); }
+
+void LoadPose(const Skeleton& s, const std::vector<int>& block_offset, const Eigen::VectorXd& pose,
+              double* b) {
+  for (int i = 0; i < 3; ++i) b[i] = pose[i];
+  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
+    const Joint& j = s.joints[ji];
+    const double* dofs = pose.data() + s.dof_offset(static_cast<int>(ji));
+    double* x = b + block_offset[ji];
+    if (internal::IsQuaternionJoint(j.type)) {
+      Eigen::Map<Eigen::Quaterniond> q(x);
+      q = Eigen::Quaterniond(JointMotion<double>(j, dofs)).normalized();
+    } else {
+      for (int k = 0; k < RotationDofs(j.type); ++k)
+        x[k] = std::clamp(dofs[k], j.limits[k].lower, j.limits[k].upper);
+    }
+  }
+}
+
+int DistinctUsableMarkers(const Skeleton& s, const FrameObservations& f) {
+  std::set<int> m;
+  for (const auto& o : f.markers)
+    if (internal::Usable(s, o)) m.insert(o.marker);
+  return static_cast<int>(m.size());
+}
+
+}  // namespace
+
+std::vector<int> SelectCalibrationFrames(const Skeleton& s,
+                                         const std::vector<FrameObservations>& frames,
+                                         const std::vector<Eigen::VectorXd>& poses, int count,
+                                         int min_markers) {
+  const int n = s.num_dofs();
+  std::vector<int> cand;
+  for (size_t i = 0; i < frames.size() && i < poses.size(); ++i)
+    if (poses[i].size() == n && DistinctUsableMarkers(s, frames[i]) >= min_markers)
+      cand.push_back(static_cast<int>(i));
+  if (static_cast<int>(cand.size()) <= count) return cand;
+  auto feature = [&](int i) { return Eigen::VectorXd(poses[i].tail(n - 3)); };
+  Eigen::VectorXd mean = Eigen::VectorXd::Zero(n - 3);
+  for (int i : cand) mean += feature(i);
+  mean /= static_cast<double>(cand.size());
+  std::vector<double> dmin(cand.size());
+  size_t first = 0;
+  double best = -1;
+  for (size_t c = 0; c < cand.size(); ++c) {
+    const double d = (feature(cand[c]) - mean).norm();
+    if (d > best) best = d, first = c;
+  }
+  std::vector<int> chosen{cand[first]};
+  for (size_t c = 0; c < cand.size(); ++c) dmin[c] = (feature(cand[c]) - feature(cand[first])).norm();
+  while (static_cast<int>(chosen.size()) < count) {
+    size_t next = 0;
+    double far = -1;
+    for (size_t c = 0; c < cand.size(); ++c)
+      if (dmin[c] > far) far = dmin[c], next = c;
+    chosen.push_back(cand[next]);
+    const Eigen::VectorXd fn = feature(cand[next]);
+    for (size_t c = 0; c < cand.size(); ++c)
+      dmin[c] = std::min(dmin[c], (feature(cand[c]) - fn).norm());
+  }
+  std::sort(chosen.begin(), chosen.end());
+  return chosen;
+}
+
+Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservations>& frames,
+                          const std::vector<Eigen::VectorXd>& initial_poses,
+                          const SubjectCalibrationOptions& options,
+                          SubjectCalibrationSummary* summary) {
+  std::string err;
+  if (!options.IsValid(&err)) throw Error("subject calibration: " + err);
+  templ.Validate("subject calibration template '" + templ.name + "'");
+  if (initial_poses.size() != frames.size())
+    throw Error("subject calibration: " + std::to_string(initial_poses.size()) +
+                " initial poses for " + std::to_string(frames.size()) + " frames");
+  const Skeleton& s = templ;
+  const std::vector<int> chosen =
+      SelectCalibrationFrames(s, frames, initial_poses, options.frames, options.min_markers);
+  if (chosen.empty())
+    throw Error("subject calibration: no frame has a pose and at least " +
+                std::to_string(options.min_markers) + " tags");
+
+  // Parameters. Ceres keeps pointers: every vector below is sized once.
+  std::vector<int> block_offset;
+  int pose_size = 3;
+  for (const auto& j : s.joints) {
+    block_offset.push_back(pose_size);
+    pose_size += BlockSize(j.type);
+  }
+  std::vector<std::vector<double>> poses(chosen.size(), std::vector<double>(pose_size, 0.0));
+  std::vector<double> scales(s.joints.size(), 1.0);
+  std::vector<std::array<double, 3>> positions(s.markers.size());
+  std::vector<std::array<double, 4>> rotations(s.markers.size()), rotations0(s.markers.size());
+  for (size_t m = 0; m < s.markers.size(); ++m) {
+    for (int a = 0; a < 3; ++a) positions[m][a] = s.markers[m].position[a];
+    const Eigen::Quaterniond q = s.markers[m].rotation.normalized();
+    rotations[m] = rotations0[m] = {q.x(), q.y(), q.z(), q.w()};
+  }
+  // A joint's length is estimated when its offset is not zero and a tag sits on or below it.
+  std::vector<char> estimated(s.joints.size(), 0);
+  for (const auto& m : s.markers)
+    for (int ji : s.Chain(m.segment))
+      if (s.joints[ji].parent >= 0 && s.joints[ji].offset.norm() > 1e-9) estimated[ji] = 1;
+
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::TAKE_OWNERSHIP;
+  ceres::Problem problem(po);
+  std::vector<std::vector<ChainLink>> chains;
+  for (const auto& m : s.markers) chains.push_back(internal::MakeChain(s, m.segment));
+  std::vector<char> marker_seen(s.markers.size(), 0);
+  for (size_t fi = 0; fi < chosen.size(); ++fi) {
+    const FrameObservations& f = frames[chosen[fi]];
+    LoadPose(s, block_offset, initial_poses[chosen[fi]], poses[fi].data());
+    std::vector<std::vector<const MarkerObservation*>> by_marker(s.markers.size());
+    for (const auto& o : f.markers)
+      if (internal::Usable(s, o)) by_marker[o.marker].push_back(&o);
+    for (size_t mi = 0; mi < s.markers.size(); ++mi) {
+      if (by_marker[mi].empty()) continue;
+      marker_seen[mi] = 1;
+      const Marker& mk = s.markers[mi];
+      auto* fn = new CalibrationFunctor;
+      fn->chain = chains[mi];
+      for (const auto* o : by_marker[mi]) {
+        fn->corners_in_tag.push_back(Marker::CornerInTag(o->corner, mk.size));
+        fn->observed.push_back(o->x_in_world);
+        fn->sqrt_weights.push_back(std::sqrt(o->weight));
+      }
+      auto* cost = new ceres::DynamicAutoDiffCostFunction<CalibrationFunctor, kStride>(fn);
+      const std::vector<int> chain = s.Chain(mk.segment);
+      std::vector<double*> blocks{poses[fi].data()};
+      cost->AddParameterBlock(3);
+      for (int ji : chain) {
+        blocks.push_back(poses[fi].data() + block_offset[ji]);
+        cost->AddParameterBlock(BlockSize(s.joints[ji].type));
+      }
+      for (size_t k = 1; k < chain.size(); ++k) {
+        blocks.push_back(&scales[chain[k]]);
+        cost->AddParameterBlock(1);
+      }
+      blocks.push_back(positions[mi].data());
+      cost->AddParameterBlock(3);
+      blocks.push_back(rotations[mi].data());
+      cost->AddParameterBlock(4);
+      cost->SetNumResiduals(static_cast<int>(3 * by_marker[mi].size()));
+      problem.AddResidualBlock(
+          cost,
+          new ceres::CauchyLoss(options.robust_scale_m *
+                                std::sqrt(static_cast<double>(by_marker[mi].size()))),
+          blocks);
+    }
+    for (size_t ji = 0; ji < s.joints.size(); ++ji) {
+      double* b = poses[fi].data() + block_offset[ji];
+      if (!problem.HasParameterBlock(b)) continue;
+      const Joint& j = s.joints[ji];
+      if (internal::IsQuaternionJoint(j.type)) {
+        problem.SetManifold(b, new ceres::EigenQuaternionManifold);
+      } else {
+        for (int k = 0; k < RotationDofs(j.type); ++k) {
+          problem.SetParameterLowerBound(b, k, j.limits[k].lower);
+          problem.SetParameterUpperBound(b, k, j.limits[k].upper);
+        }
+      }
+    }
+  }
+  // Subject parameters: bounds, priors, or held constant.
+  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
+    double* b = &scales[ji];
+    if (!problem.HasParameterBlock(b)) {
+      estimated[ji] = 0;  // no chosen frame sees a tag on or below it
+      continue;
+    }
+    if (!estimated[ji]) {
+      problem.SetParameterBlockConstant(b);
+      continue;
+    }
+    problem.SetParameterLowerBound(b, 0, options.min_scale);
+    problem.SetParameterUpperBound(b, 0, options.max_scale);
+    if (options.length_prior_weight > 0)
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LengthPrior, 1, 1>(new LengthPrior{
+                                   options.length_prior_weight * s.joints[ji].offset.norm()}),
+                               nullptr, b);
+  }
+  for (size_t mi = 0; mi < s.markers.size(); ++mi) {
+    if (!marker_seen[mi]) continue;
+    double* p = positions[mi].data();
+    double* q = rotations[mi].data();
+    problem.SetManifold(q, new ceres::EigenQuaternionManifold);
+    if (options.marker_position_prior_weight > 0)
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<PositionPrior, 3, 3>(
+              new PositionPrior{s.markers[mi].position, options.marker_position_prior_weight}),
+          nullptr, p);
+    if (!options.estimate_marker_rotation) {
+      problem.SetParameterBlockConstant(q);
+    } else if (options.marker_rotation_prior_weight > 0) {
+      problem.AddResidualBlock(internal::NewQuaternionMotionCost(
+                                   rotations0[mi].data(), options.marker_rotation_prior_weight),
+                               nullptr, q);
+    }
+  }
+
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)) {
+    so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  } else if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::EIGEN_SPARSE)) {
+    so.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
+  } else {
+    so.linear_solver_type = ceres::DENSE_QR;
+  }
+  so.max_num_iterations = options.max_iterations;
+  so.num_threads = options.num_threads;
+  so.logging_type = ceres::SILENT;
+  so.function_tolerance = 1e-12;
+  so.gradient_tolerance = 1e-14;
+  so.parameter_tolerance = 1e-12;
+  ceres::Solver::Summary cs;
+  ceres::Solve(so, &problem, &cs);
+  if (cs.termination_type == ceres::FAILURE)
+    throw Error("subject calibration: Ceres failed: " + cs.message);
+
+  Skeleton out = templ;
+  for (size_t ji = 0; ji < out.joints.size(); ++ji)
+    if (estimated[ji]) out.joints[ji].offset = templ.joints[ji].offset * scales[ji];
+  for (size_t mi = 0; mi < out.markers.size(); ++mi) {
+    if (!marker_seen[mi]) continue;
+    out.markers[mi].position = Eigen::Vector3d(positions[mi][0], positions[mi][1], positions[mi][2]);
+    out.markers[mi].rotation = Eigen::Map<const Eigen::Quaterniond>(rotations[mi].data()).normalized();
+  }
+  if (summary) {
+    summary->iterations = static_cast<int>(cs.iterations.size()) - 1;
+    summary->initial_cost = cs.initial_cost;
+    summary->final_cost = cs.final_cost;
+    summary->frames_used.clear();
+    for (int i : chosen) summary->frames_used.push_back(frames[i].frame);
+    summary->length_scale.assign(s.joints.size(), 1.0);
+    summary->length_estimated = estimated;
+    for (size_t ji = 0; ji < s.joints.size(); ++ji)
+      if (estimated[ji]) summary->length_scale[ji] = scales[ji];
+    summary->marker_shift_m.assign(s.markers.size(), 0.0);
+    for (size_t mi = 0; mi < s.markers.size(); ++mi)
+      summary->marker_shift_m[mi] = (out.markers[mi].position - templ.markers[mi].position).norm();
+    summary->message = cs.message;
+  }
+  return out;
+}
+
+}  // namespace muybridge::ik

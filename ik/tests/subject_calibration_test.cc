@@ -1,0 +1,182 @@
+// Subject calibration (subject_calibration.h) on the leg fixture: a true subject whose
+// segments are 5-10 % off the template and whose tags sit a few mm (and degrees) away from
+// the template's, observed in varied poses with 1 mm noise.
+#include "muybridge/ik/subject_calibration.h"
+
+#include <gtest/gtest.h>
+
+#include <iostream>
+#include <random>
+
+#include "leg_fixture.h"
+#include "muybridge/capture/io.h"
+#include "muybridge/ik/kinematics.h"
+#include "muybridge/ik/solver.h"
+
+namespace muybridge::ik {
+namespace {
+
+using testing::Deg;
+using testing::MakeLeg;
+using testing::RandomPose;
+using testing::Synthesize;
+
+struct Take {
+  std::vector<FrameObservations> frames;
+  std::vector<Eigen::VectorXd> truth;
+};
+
+// `frames` random poses of `truth_subject`, every corner observed with sigma_m noise.
+Take MakeTake(const Skeleton& truth_subject, int frames, double sigma_m, unsigned seed) {
+  std::mt19937 rng(seed);
+  Take t;
+  for (int f = 0; f < frames; ++f) {
+    const Eigen::VectorXd q = RandomPose(truth_subject, &rng, Deg(10));
+    FrameObservations obs = Synthesize(truth_subject, q, f);
+    testing::AddNoise(&obs, sigma_m, &rng);
+    t.frames.push_back(obs);
+    t.truth.push_back(q);
+  }
+  return t;
+}
+
+// The template's per-frame marker solve: the calibration's warm start, as in the pipeline.
+std::vector<Eigen::VectorXd> TemplatePoses(const Skeleton& templ, const Take& take) {
+  IkOptions o;
+  auto solver = MakeCeresSolver(templ, o);
+  std::vector<Eigen::VectorXd> poses;
+  for (const auto& f : take.frames) {
+    const FrameResult r = solver->Solve(f, InitialPose(templ, f), Eigen::VectorXd());
+    poses.push_back(r.flagged ? Eigen::VectorXd() : r.pose);
+  }
+  return poses;
+}
+
+// The true subject: the template with the hip, knee and ankle offsets scaled (lengths off
+// by 5-10 %) and every tag moved by up to 6 mm per axis and turned by up to ~3°.
+Skeleton Perturb(const Skeleton& templ, unsigned seed) {
+  Skeleton s = templ;
+  s.joints[1].offset *= 1.06;  // pelvis -> hip
+  s.joints[2].offset *= 1.08;  // thigh
+  s.joints[3].offset *= 0.93;  // shank
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (auto& m : s.markers) {
+    m.position += 0.006 * Eigen::Vector3d(u(rng), u(rng), u(rng));
+    const Eigen::Vector3d axis = Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
+    m.rotation = (m.rotation * Eigen::AngleAxisd(Deg(3) * u(rng), axis)).normalized();
+  }
+  return s;
+}
+
+double LengthError(const Skeleton& found, const Skeleton& truth, int joint) {
+  return std::abs(found.joints[joint].offset.norm() / truth.joints[joint].offset.norm() - 1);
+}
+
+TEST(SubjectCalibration, RecoversLengthsAndMarkers) {
+  const Skeleton templ = MakeLeg();
+  const Skeleton truth = Perturb(templ, 7);
+  const Take take = MakeTake(truth, 60, 0.001, 11);
+  const auto initial = TemplatePoses(templ, take);
+  SubjectCalibrationOptions o;
+  o.frames = 30;
+  SubjectCalibrationSummary sum;
+  const Skeleton found = CalibrateSubject(templ, take.frames, initial, o, &sum);
+  EXPECT_EQ(sum.frames_used.size(), 30u);
+  EXPECT_LT(sum.final_cost, sum.initial_cost);
+  // Thigh and shank: observable from the relative motion of the tags on either side of the
+  // knee and the ankle; within 1 % (the template was 8 % and 7 % off).
+  EXPECT_LT(LengthError(found, truth, 2), 0.01) << found.joints[2].offset.norm();
+  EXPECT_LT(LengthError(found, truth, 3), 0.01) << found.joints[3].offset.norm();
+  // The pelvis->hip offset of a one-legged root trades against a common shift of the pelvis
+  // tags along it (the root's origin is a gauge, subject_calibration.h): within 3 %.
+  EXPECT_LT(LengthError(found, truth, 1), 0.03) << found.joints[1].offset.norm();
+  EXPECT_NEAR(sum.length_scale[2], 1.08, 0.011);
+  for (int j = 1; j < 4; ++j)  // the figures, for the record
+    std::cout << "[ figures  ] " << templ.joints[j].name << ": template "
+              << templ.joints[j].offset.norm() << " m, truth " << truth.joints[j].offset.norm()
+              << " m, found " << found.joints[j].offset.norm() << " m\n";
+  // Markers on the limb segments within 2 mm (moved by up to 10 mm), pelvis tags within 5 mm
+  // (the gauge above). Rotations: a rotation of all the tags of the root segment, or of a
+  // terminal segment about its joint (the foot about the ankle axis), is absorbed by the pose
+  // (subject_calibration.h), so there only the tags' rotations relative to each other are
+  // observable; on the thigh and shank each tag's own. Within 1° (turned by up to 3°).
+  for (size_t m = 0; m < found.markers.size(); ++m) {
+    const Marker &f = found.markers[m], &t = truth.markers[m];
+    EXPECT_LT((f.position - t.position).norm(), f.segment == 0 ? 0.005 : 0.002) << "marker " << m;
+    if (f.segment == 1 || f.segment == 2) {
+      EXPECT_LT(f.rotation.angularDistance(t.rotation), Deg(1)) << "marker " << m;
+    }
+    for (size_t n = m + 1; n < found.markers.size(); ++n) {
+      if (found.markers[n].segment != f.segment) continue;
+      EXPECT_LT((f.rotation.inverse() * found.markers[n].rotation)
+                    .angularDistance(t.rotation.inverse() * truth.markers[n].rotation),
+                Deg(1))
+          << "markers " << m << ", " << n;
+    }
+  }
+  // The calibrated subject fits the observations better than the template.
+  IkOptions io;
+  auto a = MakeCeresSolver(templ, io);
+  auto b = MakeCeresSolver(found, io);
+  double rms_t = 0, rms_f = 0;
+  for (int f = 0; f < 10; ++f) {
+    rms_t += a->Solve(take.frames[f], take.truth[f], Eigen::VectorXd()).rms_m;
+    rms_f += b->Solve(take.frames[f], take.truth[f], Eigen::VectorXd()).rms_m;
+  }
+  EXPECT_LT(rms_f, 0.5 * rms_t);
+}
+
+TEST(SubjectCalibration, ExactTemplateStaysPut) {
+  const Skeleton templ = MakeLeg();
+  const Take take = MakeTake(templ, 40, 0.001, 5);
+  SubjectCalibrationOptions o;
+  SubjectCalibrationSummary sum;
+  const Skeleton found = CalibrateSubject(templ, take.frames, TemplatePoses(templ, take), o, &sum);
+  for (int j = 1; j < 4; ++j) EXPECT_LT(LengthError(found, templ, j), 0.004) << "joint " << j;
+  for (size_t m = 0; m < found.markers.size(); ++m)
+    EXPECT_LT((found.markers[m].position - templ.markers[m].position).norm(), 0.0015)
+        << "marker " << m;
+}
+
+TEST(SubjectCalibration, SelectsSpreadFramesWithEnoughTags) {
+  const Skeleton s = MakeLeg();
+  Take take = MakeTake(s, 50, 0, 3);
+  take.frames[4].markers.resize(8);  // two tags only: not a candidate
+  std::vector<Eigen::VectorXd> poses = take.truth;
+  poses[9] = Eigen::VectorXd();  // unsolved: not a candidate
+  const auto chosen = SelectCalibrationFrames(s, take.frames, poses, 20, 4);
+  ASSERT_EQ(chosen.size(), 20u);
+  for (size_t i = 1; i < chosen.size(); ++i) EXPECT_LT(chosen[i - 1], chosen[i]);
+  for (int c : chosen) EXPECT_TRUE(c != 4 && c != 9);
+  // Farthest-point sampling spreads more than the first 20 frames do: compare the smallest
+  // pairwise distance of the chosen rotational DOFs.
+  auto min_pair = [&](const std::vector<int>& idx) {
+    double d = 1e9;
+    for (size_t i = 0; i < idx.size(); ++i)
+      for (size_t j = i + 1; j < idx.size(); ++j)
+        d = std::min(d, (poses[idx[i]].tail(8) - poses[idx[j]].tail(8)).norm());
+    return d;
+  };
+  std::vector<int> first;
+  for (int i = 10; i < 30; ++i) first.push_back(i);
+  EXPECT_GT(min_pair(chosen), min_pair(first));
+  // Fewer candidates than asked: all of them.
+  EXPECT_EQ(SelectCalibrationFrames(s, take.frames, poses, 100, 4).size(), 48u);
+}
+
+TEST(SubjectCalibration, RejectsBadInput) {
+  const Skeleton s = MakeLeg();
+  SubjectCalibrationOptions o;
+  std::string err;
+  EXPECT_TRUE(o.IsValid(&err));
+  o.min_scale = 1.2;
+  EXPECT_FALSE(o.IsValid(&err));
+  o = SubjectCalibrationOptions{};
+  std::vector<FrameObservations> frames(3);
+  EXPECT_THROW(CalibrateSubject(s, frames, std::vector<Eigen::VectorXd>(2), o, nullptr), Error);
+  EXPECT_THROW(CalibrateSubject(s, frames, std::vector<Eigen::VectorXd>(3), o, nullptr), Error);
+}
+
+}  // namespace
+}  // namespace muybridge::ik
