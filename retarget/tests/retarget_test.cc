@@ -1,0 +1,260 @@
+// Tests of RetargetMotion: identity and scaled targets, rest-pose alignment (T-pose onto an
+// A-pose), maps, contacts and foot planting.
+#include "muybridge/retarget/retarget.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cmath>
+#include <string>
+
+#include "muybridge/capture/io.h"
+#include "muybridge/ik/kinematics.h"
+#include "test_skeleton.h"
+
+namespace muybridge::retarget {
+namespace {
+
+ik::Skeleton Scaled(ik::Skeleton s, double k) {
+  for (auto& j : s.joints) {
+    j.offset *= k;
+    j.body.center *= k;
+    j.body.size *= k;
+  }
+  return s;
+}
+
+JointMap Identity(const ik::Skeleton& s) { return MatchByName(s, s); }
+
+// Onto the same skeleton without planting: the same DOFs (1e-6 rad, 1e-9 m) — including
+// the root's yaw that turns 1.28 times round and the hinges.
+TEST(Retarget, SameSkeletonReproducesTheMotion) {
+  const ik::Skeleton s = testing::TestSkeleton();
+  const ik::Motion m = testing::TestMotion(s);
+  RetargetOptions options;
+  options.plant = false;
+  RetargetSummary summary;
+  const ik::Motion out = RetargetMotion(s, m, s, Identity(s), options, &summary);
+  ASSERT_EQ(out.poses.size(), m.poses.size());
+  EXPECT_EQ(out.frames, m.frames);
+  EXPECT_EQ(out.fps, m.fps);
+  EXPECT_NEAR(summary.root_scale, 1.0, 1e-12);
+  double worst = 0;
+  for (size_t i = 0; i < m.poses.size(); ++i) {
+    EXPECT_LT((out.poses[i].head<3>() - m.poses[i].head<3>()).norm(), 1e-9);
+    worst =
+        std::max(worst, (out.poses[i].tail(s.num_dofs() - 3) - m.poses[i].tail(s.num_dofs() - 3))
+                            .cwiseAbs()
+                            .maxCoeff());
+  }
+  EXPECT_LT(worst, 1e-6);
+}
+
+// Onto a copy 1.5 times as large: the same angles, root translation times 1.5.
+TEST(Retarget, ScaledCopyKeepsAnglesAndScalesRootMotion) {
+  const ik::Skeleton s = testing::TestSkeleton();
+  const ik::Skeleton big = Scaled(s, 1.5);
+  const ik::Motion m = testing::TestMotion(s);
+  RetargetOptions options;
+  options.plant = false;
+  RetargetSummary summary;
+  const ik::Motion out = RetargetMotion(s, m, big, Identity(s), options, &summary);
+  EXPECT_NEAR(summary.root_scale, 1.5, 1e-9);
+  for (size_t i = 0; i < m.poses.size(); ++i) {
+    EXPECT_LT((out.poses[i].head<3>() - 1.5 * m.poses[i].head<3>()).norm(), 1e-9);
+    EXPECT_LT((out.poses[i].tail(s.num_dofs() - 3) - m.poses[i].tail(s.num_dofs() - 3))
+                  .cwiseAbs()
+                  .maxCoeff(),
+              1e-6);
+  }
+  options.in_place = true;
+  const ik::Motion still = RetargetMotion(s, m, big, Identity(s), options, &summary);
+  for (const auto& q : still.poses) {
+    const auto w = ik::ComputeWorldFrames(big, q);
+    EXPECT_NEAR(w[0].p.x(), 0, 1e-9);
+    EXPECT_NEAR(w[0].p.z(), 0, 1e-9);
+  }
+}
+
+// An arm held along x at rest (T-pose) drives an arm that hangs 45° down at rest (A-pose),
+// with other names and another bone length: the target's bone points where the source's
+// does in every frame (1e-9), so the A-pose arm is lifted to the T-pose at rest.
+TEST(Retarget, TPoseDrivesAPoseByBoneDirection) {
+  auto arm = [](const std::string& prefix, const Eigen::Vector3d& bone) {
+    ik::Skeleton s;
+    s.name = prefix;
+    ik::Joint root;
+    root.name = prefix + "root";
+    root.type = ik::JointType::kFree;
+    root.order = "zxy";
+    root.limits.resize(3);
+    ik::Joint shoulder = root;
+    shoulder.name = prefix + "shoulder";
+    shoulder.type = ik::JointType::kSocket;
+    shoulder.parent = 0;
+    shoulder.offset = {0.2, 0.3, 0};
+    ik::Joint hand = shoulder;
+    hand.name = prefix + "hand";
+    hand.parent = 1;
+    hand.offset = bone;
+    s.joints = {root, shoulder, hand};
+    return s;
+  };
+  const ik::Skeleton source = arm("s_", {0.3, 0, 0});
+  const ik::Skeleton target = arm("t_", 0.5 * Eigen::Vector3d(1, -1, 0).normalized());
+  ik::Motion m;
+  m.fps = 30;
+  for (int f = 0; f < 10; ++f) {
+    Eigen::VectorXd q = Eigen::VectorXd::Zero(source.num_dofs());
+    q[1] = 1.0;
+    q[source.dof_offset(0) + 2] = 0.1 * f;    // root yaw
+    q[source.dof_offset(1) + 0] = 0.15 * f;   // shoulder z
+    q[source.dof_offset(1) + 1] = -0.05 * f;  // shoulder x
+    m.frames.push_back(f);
+    m.poses.push_back(q);
+  }
+  JointMap map;
+  map.joints = {{"s_root", "t_root"}, {"s_shoulder", "t_shoulder"}, {"s_hand", "t_hand"}};
+  RetargetOptions options;
+  const ik::Motion out = RetargetMotion(source, m, target, map, options, nullptr);
+  for (size_t i = 0; i < m.poses.size(); ++i) {
+    const auto ws = ik::ComputeWorldFrames(source, m.poses[i]);
+    const auto wt = ik::ComputeWorldFrames(target, out.poses[i]);
+    const Eigen::Vector3d ds = (ws[2].p - ws[1].p).normalized();
+    const Eigen::Vector3d dt = (wt[2].p - wt[1].p).normalized();
+    EXPECT_LT((ds - dt).norm(), 1e-9) << "frame " << i;
+  }
+}
+
+TEST(Retarget, MapsNamingMissingJointsAreRejected) {
+  const ik::Skeleton s = testing::TestSkeleton();
+  JointMap map = Identity(s);
+  map.joints["wing"] = "knee";
+  map.joints["hip"] = "tail";
+  try {
+    map.Validate(s, s, "horse_to_fox.json");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_EQ(what.rfind("horse_to_fox.json: ", 0), 0u) << what;
+    EXPECT_NE(what.find("source joint 'wing'"), std::string::npos) << what;
+    EXPECT_NE(what.find("target joint 'tail'"), std::string::npos) << what;
+  }
+  RetargetOptions options;
+  EXPECT_THROW(RetargetMotion(s, testing::TestMotion(s), s, map, options, nullptr), Error);
+  options.contact_speed = -1;
+  std::string error;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_FALSE(error.empty());
+}
+
+// A leg whose foot stays on the ground while the pelvis passes over it (frames 0-19), then
+// swings. Retargeted with a deliberately wrong root scale (1.3) the foot skates; planting
+// holds it (skate < 1 mm) and moves only the leg.
+TEST(Retarget, PlantingRemovesFootSkate) {
+  ik::Skeleton s;
+  s.name = "leg";
+  ik::Joint pelvis;
+  pelvis.name = "pelvis";
+  pelvis.type = ik::JointType::kFree;
+  pelvis.order = "zxy";
+  pelvis.limits.resize(3);
+  ik::Joint hip = pelvis;
+  hip.name = "hip";
+  hip.type = ik::JointType::kSocket;
+  hip.parent = 0;
+  hip.offset = {0.1, 0, 0};
+  ik::Joint knee;
+  knee.name = "knee";
+  knee.type = ik::JointType::kHinge;
+  knee.parent = 1;
+  knee.offset = {0, -0.4, 0};
+  knee.limits = {ik::DofLimit{0, 2.5}};
+  ik::Joint ankle = knee;
+  ankle.name = "ankle";
+  ankle.parent = 2;
+  ankle.limits = {ik::DofLimit{-1, 1}};
+  s.joints = {pelvis, hip, knee, ankle};
+  ik::Motion m;
+  m.fps = 30;
+  const double knee_angle = 0.4;
+  for (int f = 0; f < 30; ++f) {
+    Eigen::VectorXd q = Eigen::VectorXd::Zero(s.num_dofs());
+    const double z = -0.2 + 0.02 * f;
+    q[s.dof_offset(2)] = knee_angle;
+    if (f < 20) {
+      // Hip-to-ankle distance with the knee bent, and the hip angle that keeps the ankle at
+      // (0.1, 0, 0): the ankle is the hip + Rx(θ)·(thigh + Rx(knee)·shank).
+      const Eigen::Vector3d leg =
+          Eigen::Vector3d(0, -0.4, 0) +
+          Eigen::AngleAxisd(knee_angle, Eigen::Vector3d::UnitX()) * Eigen::Vector3d(0, -0.4, 0);
+      const double length = leg.norm();
+      const double rest_angle = std::atan2(leg.z(), -leg.y());  // leg's angle at θ = 0
+      const double theta = std::asin(z / length) + rest_angle;
+      const Eigen::Vector3d a = Eigen::AngleAxisd(theta, Eigen::Vector3d::UnitX()) * leg;
+      // The ankle exactly on (0.1, 0, 0): the hip is at pelvis + (0.1, 0, 0).
+      q[0] = 0;
+      q[1] = -a.y();
+      q[2] = -a.z();
+      q[s.dof_offset(1) + 1] = theta;  // hip x
+    } else {
+      q[1] = 0.78;
+      q[2] = z;
+      q[s.dof_offset(1) + 1] = -0.5 + 0.05 * (f - 20);
+      q[s.dof_offset(2)] = 1.0;
+    }
+    m.frames.push_back(f);
+    m.poses.push_back(q);
+  }
+  JointMap map = MatchByName(s, s);
+  map.feet = {{"ankle", "ankle"}};
+  RetargetOptions options;
+  options.root_scale = 1.3;
+  options.plant = false;
+  RetargetSummary loose;
+  const ik::Motion skating = RetargetMotion(s, m, s, map, options, &loose);
+  EXPECT_EQ(loose.contact_intervals, 1);
+  EXPECT_GE(loose.contact_frames, 18);
+  EXPECT_GT(loose.foot_skate_mm, 10);
+  options.plant = true;
+  RetargetSummary planted;
+  const ik::Motion out = RetargetMotion(s, m, s, map, options, &planted);
+  EXPECT_LT(planted.foot_skate_mm, 1.0);
+  EXPECT_NEAR(planted.foot_skate_unplanted_mm, loose.foot_skate_mm, 1e-9);
+  EXPECT_EQ(planted.joint_limit_violations.value_or(-1), 0);
+  for (size_t i = 0; i < out.poses.size(); ++i)
+    EXPECT_LT((out.poses[i].head<6>() - skating.poses[i].head<6>()).norm(), 1e-12);
+
+  // The same motion on a treadmill (the ground, and the planted foot, moving at -1 m/s in
+  // z): it is taken into the ground's frame, so the contact is still found and planted.
+  ik::Motion treadmill = m;
+  for (size_t i = 0; i < treadmill.poses.size(); ++i) treadmill.poses[i][2] -= i / m.fps;
+  RetargetSummary moving;
+  RetargetMotion(s, treadmill, s, map, options, &moving);
+  EXPECT_NEAR(moving.source_ground_velocity.z(), -1.0, 1e-6);
+  EXPECT_EQ(moving.contact_intervals, 1);
+  EXPECT_LT(moving.foot_skate_mm, 1.0);
+}
+
+// Resampled from 30 to 60 fps onto the same skeleton: every second output frame is a
+// source frame (1e-6 rad), the others lie between their neighbours.
+TEST(Retarget, ResamplingKeepsTheSourceFrames) {
+  const ik::Skeleton s = testing::TestSkeleton();
+  ik::Motion m = testing::TestMotion(s);
+  RetargetOptions options;
+  options.plant = false;
+  options.fps = 60;
+  const ik::Motion out = RetargetMotion(s, m, s, Identity(s), options, nullptr);
+  EXPECT_EQ(out.fps, 60);
+  EXPECT_EQ(out.frames.front(), 0);
+  EXPECT_EQ(out.frames.back(), 62);
+  for (size_t k = 0; k < m.frames.size(); ++k) {
+    const int i = out.IndexOf(2 * m.frames[k]);
+    ASSERT_GE(i, 0);
+    EXPECT_LT((out.poses[i] - m.poses[k]).cwiseAbs().maxCoeff(), 1e-6) << m.frames[k];
+  }
+}
+
+}  // namespace
+}  // namespace muybridge::retarget
