@@ -5,6 +5,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
@@ -29,7 +32,13 @@ constexpr double kGroundAlbedo = 0.16;
 constexpr double kGroundChecker = 0.025;    // ± around kGroundAlbedo
 constexpr double kGroundCheckerSize = 0.5;  // metres
 constexpr double kBackdrop = 0.08;          // unlit backdrop radiance: a dark wall
-constexpr double kNear = 0.01;              // metres: quads nearer than this are dropped
+// Muybridge's wall: dark boards, white lines and numbers (albedos).
+constexpr double kWallAlbedo = 0.12;
+constexpr double kWallPaint = 0.8;
+constexpr double kWallLineHalfWidth = 0.0125;  // metres: 2.5 cm lines
+constexpr double kWallNumberHeight = 0.28;     // metres: the numbers' texture rows
+constexpr double kWallNumberTop = 0.12;        // metres below the wall's top
+constexpr double kNear = 0.01;                 // metres: quads nearer than this are dropped
 
 double Lighting(const Eigen::Vector3d& normal_in_world) {
   return kAmbient + kDiffuse * std::max(0.0, normal_in_world.dot(kLightDir));
@@ -59,6 +68,10 @@ bool RenderOptions::IsValid(std::string* error) const {
   if (!(depth_tolerance_m > 0)) return fail("depth_tolerance_m must be > 0");
   for (double a : segment_albedo)
     if (!(a >= 0 && a <= 1)) return fail("segment_albedo must be in [0, 1]");
+  if (backdrop.shape != Backdrop::Shape::kNone &&
+      !(backdrop.distance_m > 0 && backdrop.height_m > 0 && backdrop.line_spacing_m > 0.05 &&
+        std::abs(backdrop.along.y()) < 1e-9 && std::abs(backdrop.along.norm() - 1) < 1e-9))
+    return fail("backdrop: distance, height and line spacing must be > 0, along horizontal unit");
   return true;
 }
 
@@ -91,11 +104,37 @@ struct Renderer::Impl {
     }
   } background;
 
+  // A camera with distortion is rendered through an ideal pinhole camera with a wider
+  // field, then resampled: map_x/map_y give, for each output pixel, its ideal pixel.
+  struct Lens {
+    bool valid = false;
+    int width = 0, height = 0;
+    Eigen::Matrix3d K;
+    std::vector<double> dist;
+    Camera ideal;
+    cv::Mat map_x, map_y;  // CV_32F, output size
+    bool Matches(const Camera& cam) const {
+      return valid && width == cam.width && height == cam.height && K == cam.K && dist == cam.dist;
+    }
+  } lens;
+  cv::Mat wide;  // the ideal image of a distorted camera, before resampling
+
+  std::map<int, cv::Mat> number_textures;  // the backdrop's numbers, CV_8U, white on black
+  const cv::Mat& NumberTexture(int n);
+  // Radiance of the backdrop wall seen from `C` along `d` (camera z of d is 1), or false when
+  // the ray meets no wall before `max_t`; *t is then untouched.
+  bool WallHit(const Eigen::Vector3d& C, const Eigen::Vector3d& d, double max_t, double* t,
+               float* radiance);
+
+  void PrepareLens(const Camera& cam);
   void RenderBackground(const Camera& cam);
   void PrepareBuffers(const Camera& cam);
-  void Draw(const Quad& q);
+  // Draws the samples X = sx + k·step, Y = sy + l·step of the quad (step 1: all).
+  void Draw(const Quad& q, int sx, int sy, int step);
   void BoxFaces(const ik::Box& box, int segment, const Eigen::Matrix3d& cam_from_link_R,
-                const Eigen::Vector3d& cam_from_link_p, const Eigen::Matrix3d& world_from_link_R);
+                const Eigen::Vector3d& cam_from_link_p, const Eigen::Matrix3d& world_from_link_R,
+                int sx, int sy, int step);
+  void DrawPose(const Eigen::VectorXd& dofs, const Camera& cam, int sx, int sy, int step);
   // Box-filters the samples of pixels [x0, x1] x [y0, y1] of `src` into `out`.
   void Downsample(const std::vector<float>& src, int x0, int x1, int y0, int y1,
                   cv::Mat* out) const;
@@ -117,6 +156,170 @@ Renderer::Renderer(const ik::Skeleton& subject, const RenderOptions& options)
 
 Renderer::~Renderer() = default;
 
+const cv::Mat& Renderer::Impl::NumberTexture(int n) {
+  auto it = number_textures.find(n);
+  if (it != number_textures.end()) return it->second;
+  const std::string text = std::to_string(n);
+  int baseline = 0;
+  const cv::Size size = cv::getTextSize(text, cv::FONT_HERSHEY_SIMPLEX, 1.0, 2, &baseline);
+  cv::Mat tex(32, size.width + 4, CV_8U, cv::Scalar(0));
+  cv::putText(tex, text, cv::Point(2, 27), cv::FONT_HERSHEY_SIMPLEX, 1.0, cv::Scalar(255), 2,
+              cv::LINE_8);
+  return number_textures.emplace(n, tex).first->second;
+}
+
+bool Renderer::Impl::WallHit(const Eigen::Vector3d& C, const Eigen::Vector3d& d, double max_t,
+                             double* t_out, float* radiance) {
+  const Backdrop& b = options.backdrop;
+  double best = max_t, s_best = 0, y_best = 0;
+  Eigen::Vector3d n_best;
+  bool hit = false;
+  if (b.shape == Backdrop::Shape::kCorridor) {
+    const Eigen::Vector3d across = b.along.cross(Eigen::Vector3d::UnitY());
+    for (double side : {1.0, -1.0}) {
+      const Eigen::Vector3d n = -side * across;  // faces the track
+      const double dn = d.dot(n);
+      if (dn >= 0) continue;
+      // The wall is the plane n·(x - center) = -distance: the camera's height above it.
+      const double height = (C - b.center).dot(n) + b.distance_m;
+      if (height <= 0) continue;
+      const double t = height / -dn;
+      if (t >= best) continue;
+      const Eigen::Vector3d h = C + t * d;
+      if (h.y() < 0 || h.y() > b.height_m) continue;
+      best = t;
+      s_best = (h - b.center).dot(b.along) - b.first_line_m;
+      y_best = h.y();
+      n_best = n;
+      hit = true;
+    }
+  } else if (b.shape == Backdrop::Shape::kCylinder) {
+    const double qx = C.x() - b.center.x(), qz = C.z() - b.center.z();
+    const double a = d.x() * d.x() + d.z() * d.z();
+    const double bb = qx * d.x() + qz * d.z();
+    const double c = qx * qx + qz * qz - b.distance_m * b.distance_m;
+    if (a > 1e-12 && c < 0) {
+      const double t = (-bb + std::sqrt(bb * bb - a * c)) / a;
+      const Eigen::Vector3d h = C + t * d;
+      if (t > 0 && t < best && h.y() >= 0 && h.y() <= b.height_m) {
+        best = t;
+        const double hx = h.x() - b.center.x(), hz = h.z() - b.center.z();
+        double ang = std::atan2(hz, hx);
+        if (ang < 0) ang += 2 * M_PI;
+        s_best = b.distance_m * ang;
+        y_best = h.y();
+        n_best = Eigen::Vector3d(-hx, 0, -hz).normalized();
+        hit = true;
+      }
+    }
+  }
+  if (!hit) return false;
+  double spacing = b.line_spacing_m;
+  if (b.shape == Backdrop::Shape::kCylinder) {
+    const double round = 2 * M_PI * b.distance_m;
+    spacing = round / std::max(1.0, std::round(round / spacing));
+  }
+  const long line = std::lround(std::floor(s_best / spacing));
+  const double u = s_best - line * spacing;  // metres past line `line`
+  bool paint = u < kWallLineHalfWidth || u > spacing - kWallLineHalfWidth;
+  const double top = b.height_m - kWallNumberTop;
+  if (!paint && line >= 0 && y_best <= top && y_best >= top - kWallNumberHeight) {
+    const cv::Mat& tex = NumberTexture(static_cast<int>(line));
+    const double texel = kWallNumberHeight / tex.rows;
+    const int col = static_cast<int>((u - 2 * kWallLineHalfWidth) / texel);
+    const int row = static_cast<int>((top - y_best) / texel);
+    if (col >= 0 && col < tex.cols && row >= 0 && row < tex.rows)
+      paint = tex.at<uint8_t>(row, col) > 127;
+  }
+  *t_out = best;
+  *radiance = static_cast<float>((paint ? kWallPaint : kWallAlbedo) * Lighting(n_best));
+  return true;
+}
+
+void Renderer::Impl::PrepareLens(const Camera& cam) {
+  if (lens.Matches(cam)) {
+    // The same lens on another camera: only the pose and the name change.
+    lens.ideal.name = cam.name;
+    lens.ideal.R = cam.R;
+    lens.ideal.t = cam.t;
+    return;
+  }
+  lens.valid = false;
+  // The undistorted positions of the output image's outline (pixel edges) bound the field
+  // the ideal image must cover.
+  std::vector<Eigen::Vector2d> outline;
+  const double w = cam.width, h = cam.height;
+  for (int i = 0; i <= 64; ++i) {
+    const double a = i / 64.0;
+    outline.emplace_back(-0.5 + a * w, -0.5);
+    outline.emplace_back(-0.5 + a * w, h - 0.5);
+    outline.emplace_back(-0.5, -0.5 + a * h);
+    outline.emplace_back(w - 0.5, -0.5 + a * h);
+  }
+  double xmin = 1e9, xmax = -1e9, ymin = 1e9, ymax = -1e9;
+  for (const auto& n : cam.PixelsToNormalized(outline)) {
+    xmin = std::min(xmin, n.x());
+    xmax = std::max(xmax, n.x());
+    ymin = std::min(ymin, n.y());
+    ymax = std::max(ymax, n.y());
+  }
+  constexpr double kMargin = 3;  // pixels around the field, for bilinear lookups
+  Camera& ideal = lens.ideal;
+  ideal = cam;
+  ideal.dist.clear();
+  const double fx = cam.K(0, 0), fy = cam.K(1, 1);
+  ideal.K(0, 1) = 0;
+  ideal.K(0, 2) = kMargin - fx * xmin;
+  ideal.K(1, 2) = kMargin - fy * ymin;
+  ideal.width = static_cast<int>(std::ceil(fx * (xmax - xmin) + 2 * kMargin));
+  ideal.height = static_cast<int>(std::ceil(fy * (ymax - ymin) + 2 * kMargin));
+  if (ideal.width > 4 * cam.width || ideal.height > 4 * cam.height)
+    throw Error("renderer: camera " + cam.name + "'s distortion widens the field too much");
+  // The ideal position of every output pixel: cv::undistortPoints (P = K_ideal) on a grid
+  // of nodes every kStep pixels, bilinear in between (the map is smooth: for |k1| <= 0.2 at
+  // 1280 px the interpolation is off by under 0.01 px).
+  constexpr int kStep = 8;
+  const int gx = (cam.width - 1 + kStep - 1) / kStep + 1,
+            gy = (cam.height - 1 + kStep - 1) / kStep + 1;
+  cv::Mat src(gx * gy, 1, CV_64FC2), dst;
+  for (int j = 0, i = 0; j < gy; ++j)
+    for (int k = 0; k < gx; ++k, ++i) src.at<cv::Vec2d>(i) = cv::Vec2d(k * kStep, j * kStep);
+  cv::Mat Kcv(3, 3, CV_64F), Pcv(3, 3, CV_64F);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      Kcv.at<double>(r, c) = cam.K(r, c);
+      Pcv.at<double>(r, c) = ideal.K(r, c);
+    }
+  const cv::Mat D(1, static_cast<int>(cam.dist.size()), CV_64F,
+                  const_cast<double*>(cam.dist.data()));
+  cv::undistortPoints(src, dst, Kcv, D, cv::noArray(), Pcv,
+                      cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-12));
+  lens.map_x.create(cam.height, cam.width, CV_32F);
+  lens.map_y.create(cam.height, cam.width, CV_32F);
+  for (int y = 0; y < cam.height; ++y) {
+    const int j = std::min(y / kStep, gy - 2);
+    const double b = (y - j * kStep) / static_cast<double>(kStep);
+    float* mx = lens.map_x.ptr<float>(y);
+    float* my = lens.map_y.ptr<float>(y);
+    for (int x = 0; x < cam.width; ++x) {
+      const int k = std::min(x / kStep, gx - 2);
+      const double a = (x - k * kStep) / static_cast<double>(kStep);
+      const cv::Vec2d& p00 = dst.at<cv::Vec2d>(j * gx + k);
+      const cv::Vec2d& p01 = dst.at<cv::Vec2d>(j * gx + k + 1);
+      const cv::Vec2d& p10 = dst.at<cv::Vec2d>((j + 1) * gx + k);
+      const cv::Vec2d& p11 = dst.at<cv::Vec2d>((j + 1) * gx + k + 1);
+      const cv::Vec2d p = (1 - b) * ((1 - a) * p00 + a * p01) + b * ((1 - a) * p10 + a * p11);
+      mx[x] = static_cast<float>(p[0]);
+      my[x] = static_cast<float>(p[1]);
+    }
+  }
+  lens.width = cam.width;
+  lens.height = cam.height;
+  lens.K = cam.K;
+  lens.dist = cam.dist;
+  lens.valid = true;
+}
+
 void Renderer::Impl::RenderBackground(const Camera& cam) {
   Background& bg = background;
   const size_t n = static_cast<size_t>(ws) * hs;
@@ -129,18 +332,30 @@ void Renderer::Impl::RenderBackground(const Camera& cam) {
   const Eigen::Vector3d dX = Rt * Ks_inv.col(0), dY = Rt * Ks_inv.col(1), d0 = Rt * Ks_inv.col(2);
   const double inv_cell = 1.0 / kGroundCheckerSize;
   const double light = Lighting(Eigen::Vector3d::UnitY());
+  const bool walls = options.backdrop.shape != Backdrop::Shape::kNone;
   for (int Y = 0; Y < hs; ++Y) {
     float* rad = &bg.radiance[static_cast<size_t>(Y) * ws];
     float* iz = &bg.inv_z[static_cast<size_t>(Y) * ws];
     const Eigen::Vector3d row = d0 + Y * dY;
     for (int X = 0; X < ws; ++X) {
       const double dx = row.x() + X * dX.x(), dy = row.y() + X * dX.y(), dz = row.z() + X * dX.z();
-      if (dy >= 0 || C.y() <= 0) {
+      const bool ground = dy < 0 && C.y() > 0;
+      const double t_ground = ground ? -C.y() / dy : std::numeric_limits<double>::infinity();
+      if (walls) {
+        double t = 0;
+        float r = 0;
+        if (WallHit(C, Eigen::Vector3d(dx, dy, dz), t_ground, &t, &r)) {
+          rad[X] = r;
+          iz[X] = static_cast<float>(1.0 / t);
+          continue;
+        }
+      }
+      if (!ground) {
         rad[X] = static_cast<float>(kBackdrop);
         iz[X] = 0;
         continue;
       }
-      const double t = -C.y() / dy;
+      const double t = t_ground;
       const double px = C.x() + t * dx, pz = C.z() + t * dz;
       // The checker fades out with distance so that it does not alias near the horizon.
       const double dist = std::sqrt((px - C.x()) * (px - C.x()) + (pz - C.z()) * (pz - C.z()));
@@ -201,7 +416,7 @@ void Renderer::Impl::Downsample(const std::vector<float>& src, int x0, int x1, i
   }
 }
 
-void Renderer::Impl::Draw(const Quad& q) {
+void Renderer::Impl::Draw(const Quad& q, int sx, int sy, int step) {
   const Eigen::Vector3d normal = q.ax.cross(q.ay);
   if (normal.dot(q.center) >= -1e-9 * q.center.norm()) return;  // back-facing or edge-on
   double xmin = std::numeric_limits<double>::infinity(), xmax = -xmin, ymin = xmin, ymax = -xmin;
@@ -239,11 +454,13 @@ void Renderer::Impl::Draw(const Quad& q) {
   // board lying on it, a plate under its tags): its 1/z only has to come within a relative
   // 1e-6 (5 µm at 5 m) of the nearest so far.
   constexpr double tie = 1 - 1e-6;
-  for (int Y = y0; Y <= y1; ++Y) {
+  const int Y_first = y0 + ((sy - y0) % step + step) % step;
+  const int X_first = x0 + ((sx - x0) % step + step) % step;
+  for (int Y = Y_first; Y <= y1; Y += step) {
     const Eigen::Vector3d row = H.col(1) * Y + H.col(2);
     float* rad = &radiance[static_cast<size_t>(Y) * ws];
     float* iz = &inv_z[static_cast<size_t>(Y) * ws];
-    for (int X = x0; X <= x1; ++X) {
+    for (int X = X_first; X <= x1; X += step) {
       const double c = row.z() + H(2, 0) * X;
       if (c <= 0 || c <= tie * iz[X]) continue;
       const double a = (row.x() + H(0, 0) * X) / c;
@@ -263,7 +480,8 @@ void Renderer::Impl::Draw(const Quad& q) {
 }
 
 void Renderer::Impl::BoxFaces(const ik::Box& box, int segment, const Eigen::Matrix3d& Rcl,
-                              const Eigen::Vector3d& pcl, const Eigen::Matrix3d& Rwl) {
+                              const Eigen::Vector3d& pcl, const Eigen::Matrix3d& Rwl, int sx,
+                              int sy, int step) {
   const int n_albedo = static_cast<int>(sizeof(kSegmentAlbedo) / sizeof(kSegmentAlbedo[0]));
   const std::vector<double>& custom = options.segment_albedo;
   const double albedo = static_cast<size_t>(segment) < custom.size()
@@ -284,18 +502,58 @@ void Renderer::Impl::BoxFaces(const ik::Box& box, int segment, const Eigen::Matr
       q.hx = 0.5 * box.size[i1];
       q.hy = 0.5 * box.size[i2];
       q.radiance = static_cast<float>(albedo * Lighting(Rwl * n));
-      Draw(q);
+      Draw(q, sx, sy, step);
     }
   }
 }
 
-View Renderer::Render(const Eigen::VectorXd& dofs, const Camera& cam) {
+void Renderer::Impl::DrawPose(const Eigen::VectorXd& dofs, const Camera& cam, int sx, int sy,
+                              int step) {
+  const ik::Skeleton& s = subject;
+  if (dofs.size() != s.num_dofs())
+    throw Error("renderer: pose has " + std::to_string(dofs.size()) + " DOFs, the subject " +
+                std::to_string(s.num_dofs()));
+  const auto frames = ik::ComputeWorldFrames(s, dofs);
+  for (size_t j = 0; j < s.joints.size(); ++j) {
+    if (s.joints[j].body.empty()) continue;
+    const Eigen::Matrix3d Rcl = cam.R * frames[j].R;
+    const Eigen::Vector3d pcl = cam.R * frames[j].p + cam.t;
+    BoxFaces(s.joints[j].body, static_cast<int>(j), Rcl, pcl, frames[j].R, sx, sy, step);
+  }
+  for (size_t m = 0; m < s.markers.size(); ++m) {
+    const ik::Marker& mk = s.markers[m];
+    const auto& F = frames[mk.segment];
+    const Eigen::Matrix3d seg_from_tag = mk.rotation.toRotationMatrix();
+    const Eigen::Matrix3d Rct = cam.R * F.R * seg_from_tag;
+    Quad q;
+    q.center = cam.R * (F * mk.position) + cam.t;
+    q.ax = Rct.col(0);
+    q.ay = Rct.col(1);
+    q.hx = q.hy = plate_half[m];
+    q.texture = &textures[m];
+    const double light = Lighting(F.R * seg_from_tag.col(2));
+    q.dark = static_cast<float>(kTagBlack * light);
+    q.light = static_cast<float>(kTagWhite * light);
+    Draw(q, sx, sy, step);
+  }
+}
+
+View Renderer::Render(const Eigen::VectorXd& dofs, const Camera& camera,
+                      const std::vector<Eigen::VectorXd>& exposure) {
   Impl& I = *impl_;
   const ik::Skeleton& s = I.subject;
   if (dofs.size() != s.num_dofs())
     throw Error("renderer: pose has " + std::to_string(dofs.size()) + " DOFs, the subject " +
                 std::to_string(s.num_dofs()));
   const int S = I.options.supersample;
+  if (static_cast<int>(exposure.size()) > S * S)
+    throw Error("renderer: more exposure instants (" + std::to_string(exposure.size()) +
+                ") than supersamples per pixel (" + std::to_string(S * S) + ")");
+  bool distorted = false;
+  for (double k : camera.dist) distorted |= k != 0;
+  if (distorted) I.PrepareLens(camera);
+  // The camera the z-buffer is rendered through: an ideal pinhole.
+  const Camera& cam = distorted ? I.lens.ideal : camera;
   I.ws = cam.width * S;
   I.hs = cam.height * S;
   // Sample (i, j) of pixel (x, y) lies at x + (i + 0.5)/S - 0.5 (OpenCV pixel centres), so
@@ -308,39 +566,32 @@ View Renderer::Render(const Eigen::VectorXd& dofs, const Camera& cam) {
   I.Ks_inv = I.Ks.inverse();
   I.PrepareBuffers(cam);
 
-  const auto frames = ik::ComputeWorldFrames(s, dofs);
-  for (size_t j = 0; j < s.joints.size(); ++j) {
-    if (s.joints[j].body.empty()) continue;
-    const Eigen::Matrix3d Rcl = cam.R * frames[j].R;
-    const Eigen::Vector3d pcl = cam.R * frames[j].p + cam.t;
-    I.BoxFaces(s.joints[j].body, static_cast<int>(j), Rcl, pcl, frames[j].R);
-  }
-  for (size_t m = 0; m < s.markers.size(); ++m) {
-    const ik::Marker& mk = s.markers[m];
-    const auto& F = frames[mk.segment];
-    const Eigen::Matrix3d seg_from_tag = mk.rotation.toRotationMatrix();
-    const Eigen::Matrix3d Rct = cam.R * F.R * seg_from_tag;
-    Quad q;
-    q.center = cam.R * (F * mk.position) + cam.t;
-    q.ax = Rct.col(0);
-    q.ay = Rct.col(1);
-    q.hx = q.hy = I.plate_half[m];
-    q.texture = &I.textures[m];
-    const double light = Lighting(F.R * seg_from_tag.col(2));
-    q.dark = static_cast<float>(kTagBlack * light);
-    q.light = static_cast<float>(kTagWhite * light);
-    I.Draw(q);
+  if (exposure.empty()) {
+    I.DrawPose(dofs, cam, 0, 0, 1);
+  } else {
+    // Supersample position p = j·S + i shows instant k = p·(S + 1) mod S² (S + 1 is prime
+    // to S², so this is a permutation that spreads the instants over the pixel).
+    const int n = static_cast<int>(exposure.size());
+    for (int p = 0; p < S * S; ++p) {
+      const int k = (p * (S + 1)) % (S * S);
+      I.DrawPose(exposure[static_cast<size_t>(k) * n / (S * S)], cam, p % S, p / S, S);
+    }
   }
 
   View view;
-  view.linear = I.background.linear.clone();
+  cv::Mat& ideal = distorted ? I.wide : view.linear;
+  I.background.linear.copyTo(ideal);
   if (I.dirty_x0 <= I.dirty_x1)
     I.Downsample(I.radiance, I.dirty_x0 / S, I.dirty_x1 / S, I.dirty_y0 / S, I.dirty_y1 / S,
-                 &view.linear);
+                 &ideal);
+  if (distorted)
+    cv::remap(I.wide, view.linear, I.lens.map_x, I.lens.map_y, cv::INTER_LINEAR,
+              cv::BORDER_CONSTANT, cv::Scalar(0));
+  const auto frames = ik::ComputeWorldFrames(s, dofs);
 
   // Truth for every tag.
   const auto corners = ik::MarkerCornersInWorld(s, frames);
-  const Eigen::Vector3d cam_center = cam.center_in_world();
+  const Eigen::Vector3d cam_center = camera.center_in_world();
   const double nan = std::numeric_limits<double>::quiet_NaN();
   const double cos_max = std::cos(I.options.max_view_angle_deg * M_PI / 180);
   for (size_t m = 0; m < s.markers.size(); ++m) {
@@ -350,23 +601,26 @@ View Renderer::Render(const Eigen::VectorXd& dofs, const Camera& cam) {
     tv.tag = mk.tag_id;
     std::array<Eigen::Vector3d, 5> pts = {corners[m][0], corners[m][1], corners[m][2],
                                           corners[m][3], F * mk.position};
-    bool all_front = true;
+    bool all_front = true, all_inside = true;
     tv.unoccluded = true;
     for (int k = 0; k < 5; ++k) {
       Eigen::Vector2d px;
-      if (!cam.Project(pts[k], &px)) {
+      if (!camera.Project(pts[k], &px)) {
         tv.px[k] = Eigen::Vector2d(nan, nan);
         all_front = false;
         tv.unoccluded = false;
         continue;
       }
       tv.px[k] = px;
-      // The z-buffer is the ideal pinhole image's: look the point up there.
+      // The z-buffer is the ideal pinhole image's: look the point up there (`cam`).
       const Eigen::Vector3d pc = cam.R * pts[k] + cam.t;
       const Eigen::Vector3d ss = I.Ks * pc;
       const long X = std::lround(ss.x() / ss.z()), Y = std::lround(ss.y() / ss.z());
       if (X < 0 || Y < 0 || X >= I.ws || Y >= I.hs) {
+        // Outside the ideal field: outside the image too (a distorted projection far out
+        // of the field can fold back into the image).
         tv.unoccluded = false;
+        all_inside = false;
         continue;
       }
       const float iz = I.inv_z[static_cast<size_t>(Y) * I.ws + X];
@@ -374,10 +628,10 @@ View Renderer::Render(const Eigen::VectorXd& dofs, const Camera& cam) {
           iz > 1.0 / (pc.z() - I.options.depth_tolerance_m))
         tv.unoccluded = false;
     }
-    tv.in_image = all_front;
+    tv.in_image = all_front && all_inside;
     for (int k = 0; k < 4 && all_front; ++k)
-      if (!(tv.px[k].x() >= 0 && tv.px[k].y() >= 0 && tv.px[k].x() <= cam.width - 1 &&
-            tv.px[k].y() <= cam.height - 1))
+      if (!(tv.px[k].x() >= 0 && tv.px[k].y() >= 0 && tv.px[k].x() <= camera.width - 1 &&
+            tv.px[k].y() <= camera.height - 1))
         tv.in_image = false;
     tv.min_edge_px = 0;
     if (all_front) {
@@ -407,44 +661,120 @@ double SrgbDecode(double e) {
   return e <= 0.04045 ? e / 12.92 : std::pow((e + 0.055) / 1.055, 2.4);
 }
 
-cv::Mat FinishFrame(const cv::Mat& linear, const std::string& preset, unsigned seed, int camera,
-                    int frame) {
-  if (linear.type() != CV_32F) throw Error("FinishFrame: expected a CV_32F linear image");
-  if (preset != "clean" && preset != "realistic")
-    throw Error("FinishFrame: unknown preset '" + preset + "'");
-  // The encoded value (0-255, before rounding) for 16-bit steps of linear light.
-  static const std::vector<float> lut = [] {
+namespace {
+
+// Standard normal numbers by table lookup: entry i is the normal quantile of
+// (i + 0.5) / 65536, so 16 random bits give one number (tails cut at 4.3 σ; variance 0.9997).
+const std::vector<float>& NormalTable() {
+  static const std::vector<float> table = [] {
     std::vector<float> t(65536);
-    for (int i = 0; i < 65536; ++i) t[i] = static_cast<float>(255.0 * SrgbEncode(i / 65535.0));
+    for (int i = 0; i < 65536; ++i) {
+      const double p = (i + 0.5) / 65536.0;
+      double lo = -6, hi = 6;  // bisection on the normal CDF
+      for (int it = 0; it < 48; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        (0.5 * std::erfc(-mid / std::sqrt(2.0)) < p ? lo : hi) = mid;
+      }
+      t[i] = static_cast<float>(0.5 * (lo + hi));
+    }
     return t;
   }();
+  return table;
+}
+
+}  // namespace
+
+CameraResponse PresetResponse(const std::string& preset, unsigned seed, int camera) {
+  if (preset != "clean" && preset != "realistic")
+    throw Error("unknown preset '" + preset + "'; available: clean, realistic");
+  CameraResponse r;
+  if (preset == "clean") return r;
+  SplitMix64 rng(seed, static_cast<uint64_t>(camera), 0, 0x4741494Eull /* "GAIN" */);
+  r.gain = rng.Uniform(0.9, 1.1);
+  r.vignetting = 0.2;
+  r.read_noise = 2.0;
+  r.full_well = 4000;
+  return r;
+}
+
+cv::Mat FinishFrame(const cv::Mat& linear, const CameraResponse& response, unsigned seed,
+                    int camera, int frame) {
+  if (linear.type() != CV_32F) throw Error("FinishFrame: expected a CV_32F linear image");
+  if (!(response.gain > 0 && response.vignetting >= 0 && response.vignetting < 1 &&
+        response.read_noise >= 0 && response.full_well >= 0))
+    throw Error("FinishFrame: camera response out of range");
+  constexpr int kLevels = 65536;  // 16-bit steps of linear light
+  // The encoded value (0-255, before rounding) of each linear step.
+  static const std::vector<float> lut = [] {
+    std::vector<float> t(kLevels);
+    for (int i = 0; i < kLevels; ++i)
+      t[i] = static_cast<float>(255.0 * SrgbEncode(i / (kLevels - 1.0)));
+    return t;
+  }();
+  const bool noisy = response.read_noise > 0 || response.full_well > 0;
+  // The noise of each level, as one Gaussian in the encoded scale: the read noise and the
+  // shot noise (σ_L = sqrt(L / full_well) in linear light) carried through the curve's slope.
+  // Kept per thread for the last response seen (computing it costs more than a frame's noise).
+  thread_local std::vector<float> sigma;
+  thread_local double sigma_read = -1, sigma_well = -1;
+  if (noisy && (sigma_read != response.read_noise || sigma_well != response.full_well)) {
+    sigma_read = response.read_noise;
+    sigma_well = response.full_well;
+    sigma.resize(kLevels);
+    for (int i = 0; i < kLevels; ++i) {
+      const double L = i / (kLevels - 1.0);
+      double shot = 0;
+      if (response.full_well > 0) {
+        const double sl = std::sqrt(L / response.full_well);
+        shot = 255.0 * (SrgbEncode(std::min(1.0, L + sl)) - SrgbEncode(std::max(0.0, L - sl))) / 2;
+      }
+      sigma[i] =
+          static_cast<float>(std::sqrt(response.read_noise * response.read_noise + shot * shot));
+    }
+  }
+  const std::vector<float>& normal = NormalTable();
   cv::Mat out(linear.size(), CV_8U);
-  const bool noisy = preset == "realistic";
-  constexpr double kNoiseSigma = 2.0;  // grey levels, encoded 0-255 scale
   SplitMix64 rng(seed, static_cast<uint64_t>(camera), static_cast<uint64_t>(frame),
                  0x4E4F495345ull /* "NOISE" */);
-  double spare = 0;
-  bool have_spare = false;
+  uint64_t bits = 0;
+  int left = 0;
+  // Vignetting: a radial fall-off about the image centre, 1 - v·r²/r_corner².
+  const double cx = 0.5 * (linear.cols - 1), cy = 0.5 * (linear.rows - 1);
+  const double inv_r2 = 1.0 / (cx * cx + cy * cy + 1e-12);
+  const float scale = static_cast<float>(kLevels - 1);
   for (int y = 0; y < linear.rows; ++y) {
     const float* in = linear.ptr<float>(y);
     uint8_t* o = out.ptr<uint8_t>(y);
+    const double dy2 = (y - cy) * (y - cy);
     for (int x = 0; x < linear.cols; ++x) {
-      const float v = std::clamp(in[x], 0.0f, 1.0f);
-      double e = lut[static_cast<int>(v * 65535.0f + 0.5f)];
+      float g = static_cast<float>(response.gain);
+      if (response.vignetting > 0)
+        g *= static_cast<float>(1 - response.vignetting * ((x - cx) * (x - cx) + dy2) * inv_r2);
+      const float v = std::clamp(in[x] * g, 0.0f, 1.0f);
+      const int level = static_cast<int>(v * scale + 0.5f);
+      float e = lut[level];
       if (noisy) {
-        double g;
-        if (have_spare) {
-          g = spare;
-        } else {
-          rng.Gaussian2(&g, &spare);
+        if (left == 0) {
+          bits = rng.Next();
+          left = 4;
         }
-        have_spare = !have_spare;
-        e += kNoiseSigma * g;
+        e += sigma[level] * normal[bits & 0xFFFF];
+        bits >>= 16;
+        --left;
       }
-      o[x] = static_cast<uint8_t>(std::clamp(e, 0.0, 255.0) + 0.5);  // rounded
+      o[x] = static_cast<uint8_t>(std::clamp(e, 0.0f, 255.0f) + 0.5f);  // rounded
     }
   }
   return out;
+}
+
+cv::Mat FinishFrame(const cv::Mat& linear, const std::string& preset, unsigned seed, int camera,
+                    int frame) {
+  if (preset != "clean" && preset != "realistic")
+    throw Error("FinishFrame: unknown preset '" + preset + "'");
+  CameraResponse r;
+  if (preset == "realistic") r.read_noise = 2.0;
+  return FinishFrame(linear, r, seed, camera, frame);
 }
 
 }  // namespace muybridge::synth

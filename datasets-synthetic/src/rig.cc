@@ -31,9 +31,12 @@ std::string CameraName(int i) {
   return buf;
 }
 
-// A pinhole camera without distortion: focal length fx, the principal point at the image
-// centre ((w-1)/2 in OpenCV's convention) off by up to ±0.5 % per camera (from `rng`).
-Camera PinholeCamera(const std::string& name, int width, int height, double fx, SplitMix64* rng) {
+// A camera with focal length fx (nominal), the principal point at the image centre
+// ((w-1)/2 in OpenCV's convention) off by up to ±0.5 % per camera, and the lens of `preset`
+// (MakeRig's comment), every draw from `rng`.
+Camera MakeCamera(int index, int width, int height, double fx, const std::string& preset,
+                  unsigned seed, SplitMix64* rng) {
+  const std::string name = CameraName(index);
   Camera cam;
   cam.name = name;
   cam.width = width;
@@ -44,12 +47,26 @@ Camera PinholeCamera(const std::string& name, int width, int height, double fx, 
   cam.K(0, 2) = 0.5 * (width - 1) + rng->Uniform(-0.005, 0.005) * width;
   cam.K(1, 2) = 0.5 * (height - 1) + rng->Uniform(-0.005, 0.005) * height;
   cam.dist = {0, 0, 0, 0, 0};
+  if (preset.empty()) return cam;
+  // A stream of its own, so that the principal points stay those of the nominal rig.
+  SplitMix64 lens(seed, 0x4C454E53 /* "LENS" */, static_cast<uint64_t>(index), 0);
+  const double f = fx * (1 + lens.Uniform(-0.02, 0.02));
+  cam.K(0, 0) = f;
+  cam.K(1, 1) = f * (1 + lens.Uniform(-0.001, 0.001));
+  if (preset == "realistic") {
+    const double k1 = -lens.Uniform(0.05, 0.20);
+    const double k2 = lens.Uniform(0.0, 0.4) * -k1;
+    const double p1 = lens.Uniform(-5e-4, 5e-4);
+    const double p2 = lens.Uniform(-5e-4, 5e-4);
+    cam.dist = {k1, k2, p1, p2, 0};
+  }
   return cam;
 }
 
 // N cameras evenly on a circle around the volume, at head height looking down at its
 // centre, at the distance where the volume's sphere fills the narrower field of view.
-Rig MakeRingRig(int count, int width, int height, const Scene& scene, unsigned seed) {
+Rig MakeRingRig(int count, int width, int height, const Scene& scene, unsigned seed,
+                const std::string& preset) {
   const double fx = 0.5 * width / std::tan(0.5 * kRingHorizontalFovDeg * M_PI / 180);
   const double half_fov = std::min(std::atan(0.5 * width / fx), std::atan(0.5 * height / fx));
   const double distance = 1.05 * scene.volume_radius / std::sin(half_fov);
@@ -61,7 +78,7 @@ Rig MakeRingRig(int count, int width, int height, const Scene& scene, unsigned s
   SplitMix64 rng(seed, 0x52494E47 /* "RING" */, static_cast<uint64_t>(count), 0);
   Rig rig;
   for (int i = 0; i < count; ++i) {
-    Camera cam = PinholeCamera(CameraName(i), width, height, fx, &rng);
+    Camera cam = MakeCamera(i, width, height, fx, preset, seed, &rng);
     // Azimuth from +z (the subject's front) towards +x, half a step off the axes.
     const double azimuth = 2 * M_PI * (i + 0.5) / count;
     const Eigen::Vector3d center(c.x() + ring_radius * std::sin(azimuth), cam_height,
@@ -74,7 +91,7 @@ Rig MakeRingRig(int count, int width, int height, const Scene& scene, unsigned s
 
 // Two lines of cameras facing each other across the subject's path (DESIGN.md §3).
 Rig MakeLineRig(int count, int width, int height, const Scene& scene, unsigned seed,
-                double duration_s) {
+                double duration_s, const std::string& preset) {
   if (count < 4) throw Error("rig 'muybridge-line': needs at least 4 cameras (2 per line)");
   if (!(duration_s >= 0)) throw Error("rig 'muybridge-line': duration must be >= 0");
   // The path of the root translation (the first three DOFs).
@@ -118,7 +135,7 @@ Rig MakeLineRig(int count, int width, int height, const Scene& scene, unsigned s
     const double side = line == 0 ? 1 : -1;
     const int n = per_line[line];
     for (int i = 0; i < n; ++i) {
-      Camera cam = PinholeCamera(CameraName(index++), width, height, fx, &rng);
+      Camera cam = MakeCamera(index++, width, height, fx, preset, seed, &rng);
       const double a = n == 1 ? 0.5 * (start + end) : start + (end - start) * i / (n - 1);
       const Eigen::Vector3d target = origin + a * along;
       Eigen::Vector3d center = target + side * distance * across;
@@ -133,12 +150,50 @@ Rig MakeLineRig(int count, int width, int height, const Scene& scene, unsigned s
 }  // namespace
 
 Rig MakeRig(const std::string& name, int count, int width, int height, const Scene& scene,
-            unsigned seed, double duration_s) {
+            unsigned seed, double duration_s, const std::string& preset) {
   if (count < 1) throw Error("rig '" + name + "': needs at least one camera");
   if (width < 16 || height < 16) throw Error("rig '" + name + "': image size too small");
-  if (name == "ring") return MakeRingRig(count, width, height, scene, seed);
-  if (name == "muybridge-line") return MakeLineRig(count, width, height, scene, seed, duration_s);
+  if (!preset.empty() && preset != "clean" && preset != "realistic")
+    throw Error("rig '" + name + "': unknown preset '" + preset + "'");
+  if (name == "ring") return MakeRingRig(count, width, height, scene, seed, preset);
+  if (name == "muybridge-line")
+    return MakeLineRig(count, width, height, scene, seed, duration_s, preset);
   throw Error("unknown rig '" + name + "'; available: ring, muybridge-line");
+}
+
+Backdrop MakeBackdrop(const std::string& rig_name, const Rig& rig) {
+  Backdrop b;
+  const int n = static_cast<int>(rig.cameras.size());
+  if (n == 0) return b;
+  auto flat = [](Eigen::Vector3d v) {
+    v.y() = 0;
+    return v;
+  };
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Camera& c : rig.cameras) mean += flat(c.center_in_world()) / n;
+  if (rig_name == "muybridge-line" && n >= 4) {
+    const int first = (n + 1) / 2;
+    Eigen::Vector3d a = Eigen::Vector3d::Zero(), b1 = Eigen::Vector3d::Zero();
+    for (int i = 0; i < n; ++i)
+      (i < first ? a : b1) +=
+          flat(rig.cameras[i].center_in_world()) / (i < first ? first : n - first);
+    b.shape = Backdrop::Shape::kCorridor;
+    b.center = 0.5 * (a + b1);
+    const Eigen::Vector3d along =
+        flat(rig.cameras[first - 1].center_in_world() - rig.cameras[0].center_in_world());
+    b.along = along.norm() > 1e-6 ? along.normalized()
+                                  : (a - b1).cross(Eigen::Vector3d::UnitY()).normalized();
+    b.distance_m = 0.6 * 0.5 * (a - b1).norm();
+    // Line 0 sits near the start of the track: number the lines from a little before it.
+    b.first_line_m = (flat(rig.cameras[0].center_in_world()) - b.center).dot(b.along) - 3.0;
+    return b;
+  }
+  double radius = 0;
+  for (const Camera& c : rig.cameras) radius += (flat(c.center_in_world()) - mean).norm() / n;
+  b.shape = Backdrop::Shape::kCylinder;
+  b.center = mean;
+  b.distance_m = std::max(1.6 * radius, radius + 1.0);
+  return b;
 }
 
 }  // namespace muybridge::synth

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "horse.h"
+#include "human.h"
 #include "scene_building.h"
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
@@ -128,16 +129,30 @@ Scene MakeLegScene() {
 
 }  // namespace
 
-std::vector<std::string> AvailableScenes() { return {"leg", "horse-gallop"}; }
+std::vector<std::string> AvailableScenes() {
+  return {"leg", "human-walk", "human-run", "horse-gallop"};
+}
 
-Scene MakeScene(const std::string& name) {
+Scene MakeScene(const std::string& name, const SceneOptions& options) {
+  const bool human = name == "human-walk" || name == "human-run";
+  if (!options.bvh.empty() && !human)
+    throw Error("scene '" + name + "' cannot be driven from a BVH file (human-walk, human-run can)");
   if (name == "leg") return MakeLegScene();
-  if (name == "horse-gallop") return MakeHorseGallopScene(false);
+  if (name == "horse-gallop") return MakeHorseGallopScene(options.travel);
+  if (human && !options.bvh.empty()) return MakeHumanBvhScene(name, options.bvh, options.travel);
+  if (name == "human-walk") return MakeHumanScene(HumanGait::kWalk, options.travel);
+  if (name == "human-run") return MakeHumanScene(HumanGait::kRun, options.travel);
   std::string list;
   for (const auto& n : AvailableScenes()) list += (list.empty() ? "" : ", ") + n;
-  if (name == "human-walk" || name == "human-run")
-    throw Error("scene '" + name + "' is not implemented yet; available: " + list);
   throw Error("unknown scene '" + name + "'; available: " + list);
+}
+
+Scene MakeScene(const std::string& name) { return MakeScene(name, SceneOptions{}); }
+
+Scene MakeScene(const std::string& name, const std::filesystem::path& bvh) {
+  SceneOptions options;
+  options.bvh = bvh;
+  return MakeScene(name, options);
 }
 
 }  // namespace muybridge::synth

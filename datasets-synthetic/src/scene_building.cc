@@ -2,9 +2,14 @@
 #include "scene_building.h"
 
 #include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
 #include <limits>
+#include <map>
 
+#include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
+#include "random.h"
 
 namespace muybridge::synth {
 
@@ -61,6 +66,89 @@ ik::Joint MakeJointWithBox(const std::string& name, int parent, ik::JointType ty
   j.body.center = box_center;
   j.body.size = box_size;
   return j;
+}
+
+namespace {
+
+// The name shared by a mirror pair: "hip_l" and "hip_r" -> "hip_?", "lf_hip" and "rf_hip"
+// -> "?f_hip"; other names are their own key.
+std::string MirrorKey(const std::string& name) {
+  const size_t n = name.size();
+  if (n > 2 && name[n - 2] == '_' && (name[n - 1] == 'l' || name[n - 1] == 'r'))
+    return name.substr(0, n - 1) + "?";
+  if (n > 3 && name[2] == '_' && (name[0] == 'l' || name[0] == 'r')) return "?" + name.substr(1);
+  return name;
+}
+
+}  // namespace
+
+ik::Skeleton PerturbSubject(const ik::Skeleton& s, double pct, unsigned seed) {
+  if (!(pct >= 0 && pct < 100))
+    throw Error("subject error: PCT must be in [0, 100), got " + std::to_string(pct));
+  ik::Skeleton out = s;
+  if (pct == 0) return out;
+  const double e = pct / 100;
+  SplitMix64 rng(seed, 0x5B1EC7, 0, 0);
+
+  // One factor per segment, drawn in joint order (mirror pairs: at the first of the pair).
+  const size_t n = s.joints.size();
+  std::vector<double> factor(n, 1.0);
+  std::map<std::string, double> by_key;
+  for (size_t j = 0; j < n; ++j) {
+    const std::string key = MirrorKey(s.joints[j].name);
+    auto it = by_key.find(key);
+    if (it == by_key.end()) it = by_key.emplace(key, rng.Uniform(1 - e, 1 + e)).first;
+    factor[j] = it->second;
+  }
+  // The segment's size, before scaling.
+  std::vector<double> seg_size(n, 0.0);
+  for (size_t j = 0; j < n; ++j) {
+    if (!s.joints[j].body.empty()) seg_size[j] = s.joints[j].body.size.maxCoeff();
+  }
+  for (size_t j = 1; j < n; ++j) {
+    const int p = s.joints[j].parent;
+    if (p >= 0 && s.joints[p].body.empty())
+      seg_size[p] = std::max(seg_size[p], s.joints[j].offset.norm());
+  }
+
+  for (size_t j = 0; j < n; ++j) {
+    ik::Joint& joint = out.joints[j];
+    if (joint.parent >= 0) joint.offset = s.joints[j].offset * factor[joint.parent];
+    joint.body.center = s.joints[j].body.center * factor[j];
+    joint.body.size = s.joints[j].body.size * factor[j];
+  }
+  for (ik::Marker& m : out.markers) {
+    const int j = m.segment;
+    if (j < 0 || j >= static_cast<int>(n)) continue;  // Validate reports it
+    m.position *= factor[j];
+    // A uniform point in the disc of radius e x size (rejection sampling).
+    double dx, dy;
+    do {
+      dx = rng.Uniform(-1, 1);
+      dy = rng.Uniform(-1, 1);
+    } while (dx * dx + dy * dy > 1);
+    const double radius = e * seg_size[j];
+    const double d[2] = {dx * radius, dy * radius};
+    const ik::Box& box = out.joints[j].body;
+    Eigen::Vector3d shift = Eigen::Vector3d::Zero();
+    for (int a = 0; a < 2; ++a) {
+      const Eigen::Vector3d u = m.rotation * Eigen::Vector3d::Unit(a);  // tag axis, link frame
+      double lo = -radius, hi = radius;
+      if (!box.empty()) {
+        // Where the tag's centre may go along u for its square to stay within the box.
+        const double half = 0.5 * box.size.cwiseProduct(u).cwiseAbs().sum() - 0.5 * m.size;
+        const double c = (m.position - box.center).dot(u);
+        if (std::abs(c) <= half) {
+          lo = std::max(lo, -half - c);
+          hi = std::min(hi, half - c);
+        }
+      }
+      shift += std::clamp(d[a], std::min(lo, 0.0), std::max(hi, 0.0)) * u;
+    }
+    m.position += shift;
+  }
+  out.Validate("subject error (" + s.name + ")");
+  return out;
 }
 
 }  // namespace muybridge::synth

@@ -1,5 +1,6 @@
-// Private helpers for building scenes (scene.cc, horse.cc): limits in degrees, joints,
-// tags on box faces, and the extent of the bodies over a motion.
+// Private helpers for building scenes (scene.cc, horse.cc, human.cc): limits in degrees,
+// joints, tags on box faces, the extent of the bodies over a motion, and the perturbed
+// subject of --subject-error.
 #pragma once
 
 #include <Eigen/Core>
@@ -33,5 +34,22 @@ ik::Joint MakeJointWithBox(const std::string& name, int parent, ik::JointType ty
 // The bounding box of all bodies over the poses (lo.y() is the lowest point).
 void BodyExtent(const ik::Skeleton& s, const std::vector<Eigen::VectorXd>& poses,
                 Eigen::Vector3d* lo, Eigen::Vector3d* hi);
+
+// The true subject of `--subject-error PCT` (DESIGN.md §3): a copy of `s` whose segments
+// are scaled and whose markers are moved, drawn from SplitMix64 seeded by `seed`.
+//  - Lengths: each segment (link) j draws a factor f_j uniform in [1 - pct/100,
+//    1 + pct/100]; the offsets of j's child joints, j's box (centre and size) and its
+//    markers' positions are scaled by f_j about j's origin, so the bodies follow the bones
+//    and a tag stays on its face. Mirror pairs share one factor (a person's left and right
+//    legs are the same length): joints whose names differ only by a "_l"/"_r" suffix
+//    (human) or a leading 'l'/'r' before a two-letter prefix such as "lf_"/"rf_" (horse).
+//  - Markers: each tag then slides in its own plane (tag x, y) by a uniform draw in a disc
+//    of radius pct/100 x the segment's size (its box's longest edge; else its longest child
+//    offset), clamped per axis so that a tag lying within its box face stays within it.
+//    Orientations, tag ids and sizes, joint axes, rest rotations and limits are unchanged.
+// pct = 0 returns `s` unchanged. Throws Error unless 0 <= pct < 100.
+// The motion is not adapted: posed with the template's DOFs, a perturbed subject's feet
+// sit up to pct % of the leg length above or below the ground.
+ik::Skeleton PerturbSubject(const ik::Skeleton& s, double pct, unsigned seed);
 
 }  // namespace muybridge::synth

@@ -5,7 +5,9 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <exception>
+#include <functional>
 #include <limits>
 #include <map>
 #include <mutex>
@@ -20,6 +22,8 @@
 #include "muybridge/ik/motion.h"
 #include "muybridge/synth/synth.h"
 #include "muybridge/tracking/tracks.h"
+#include "random.h"
+#include "scene_building.h"
 
 namespace muybridge::synth {
 namespace fs = std::filesystem;
@@ -81,22 +85,37 @@ std::string ContactsCsv(const Scene& scene, const ik::Motion& motion) {
   return out.str();
 }
 
-// Renders `poses` of `skeleton` in every camera of `rig` into `dir` (an H.264 mp4 per camera
-// when `video`, else a PNG sequence per camera), in parallel over (camera, frame). Fills
-// (*views)[frame][camera] with the tags' truth and keeps camera 0's encoded frames listed in
-// `keep`. Returns the wall clock in seconds.
-double RenderSequence(const ik::Skeleton& skeleton, const std::vector<Eigen::VectorXd>& poses,
-                      const Rig& rig, const fs::path& dir, bool video, const SynthOptions& options,
-                      unsigned noise_seed, const std::vector<double>& segment_albedo,
+// What RenderSequence renders.
+struct Sequence {
+  const ik::Skeleton* skeleton = nullptr;
+  // The pose at a truth frame, fractional frames included (for the exposure's instants).
+  std::function<Eigen::VectorXd(double frame)> pose_at_frame;
+  int frames = 0;
+  std::vector<int> offsets;  // per camera (empty: none): video frame i shows truth i + offset
+  RenderOptions render;
+  unsigned noise_seed = 0;
+};
+
+// Renders `seq` in every camera of `rig` into `dir` (an H.264 mp4 per camera when `video`,
+// else a PNG sequence per camera), in parallel over (camera, frame). Fills
+// (*views)[truth frame][camera] with the tags' truth (left empty for a truth frame that the
+// camera's video does not show) and keeps camera 0's encoded video frames listed in `keep`.
+// Returns the wall clock in seconds; *cpu_s gets the process's CPU time over it (all threads,
+// so it says what the wall clock would be on an idle machine: about cpu_s / threads).
+double RenderSequence(const Sequence& seq, const Rig& rig, const fs::path& dir, bool video,
+                      const SynthOptions& options,
                       std::vector<std::vector<std::vector<TagView>>>* views,
-                      std::map<int, cv::Mat>* keep) {
+                      std::map<int, cv::Mat>* keep, double* cpu_s) {
   const int nc = static_cast<int>(rig.cameras.size());
-  const int nf = static_cast<int>(poses.size());
+  const int nf = seq.frames;
   fs::create_directories(dir);
   std::vector<std::unique_ptr<OrderedVideo>> videos(nc);
   for (int c = 0; c < nc; ++c) {
     videos[c] = std::make_unique<OrderedVideo>();
     if (video) {
+      // Opened here, on the calling thread (opened on worker threads, the encoder's output
+      // depended on the thread: a test saw decoded frames differ), and closed after the
+      // camera's last frame, so that finished encoders free their buffers (~200 MB at 720p).
       videos[c]->path = dir / (rig.cameras[c].name + ".mp4");
       videos[c]->writer.open(videos[c]->path.string(), cv::CAP_FFMPEG, kH264Fourcc, options.fps,
                              cv::Size(options.width, options.height), false);
@@ -109,42 +128,62 @@ double RenderSequence(const ik::Skeleton& skeleton, const std::vector<Eigen::Vec
   }
   views->assign(nf, std::vector<std::vector<TagView>>(nc));
   std::mutex keep_mutex;
+  std::vector<CameraResponse> responses;
+  for (int c = 0; c < nc; ++c) responses.push_back(PresetResponse(options.preset, options.seed, c));
+  // Motion blur (realistic): one instant per supersample position across the shutter.
+  const bool blur = options.preset == "realistic" && options.exposure_s > 0;
+  const int instants = seq.render.supersample * seq.render.supersample;
+  const double shutter_frames = options.exposure_s * options.fps;
 
-  RenderOptions ropt;
-  ropt.supersample = options.supersample;
-  ropt.segment_albedo = segment_albedo;
   const auto t0 = std::chrono::steady_clock::now();
+  const std::clock_t cpu0 = std::clock();
   std::atomic<long> next_job{0};
   std::atomic<bool> failed{false};
   std::exception_ptr first_error;
   std::mutex error_mutex;
-  const long jobs = static_cast<long>(nc) * nf;
+  // A job is a run of consecutive frames of one camera, so that a thread renders each
+  // camera's background and lens maps once per run and feeds its encoder in order without
+  // waiting on another thread; a camera is split into as many runs as needed to keep every
+  // thread busy when there are fewer cameras than threads.
+  const int runs = std::max(1, (options.threads + nc - 1) / nc);
+  const int run_frames = (nf + runs - 1) / runs;
+  const long jobs = static_cast<long>(nc) * runs;
   auto worker = [&]() {
     try {
-      Renderer renderer(skeleton, ropt);
+      Renderer renderer(*seq.skeleton, seq.render);
       const std::vector<int> png_params = {cv::IMWRITE_PNG_COMPRESSION, 3};
+      std::vector<Eigen::VectorXd> exposure;
       for (long job = next_job++; job < jobs && !failed; job = next_job++) {
-        // Camera-major, so that frames reach each camera's encoder nearly in order.
-        const int c = static_cast<int>(job / nf), f = static_cast<int>(job % nf);
-        View view = renderer.Render(poses[f], rig.cameras[c]);
-        (*views)[f][c] = std::move(view.tags);
-        cv::Mat img = FinishFrame(view.linear, options.preset, noise_seed, c, f);
-        if (c == 0 && keep && keep->count(f)) {
-          std::lock_guard<std::mutex> lock(keep_mutex);
-          (*keep)[f] = img.clone();
-        }
-        if (!video) {
-          const fs::path p = FramePath(dir, rig.cameras[c].name, f);
-          if (!cv::imwrite(p.string(), img, png_params)) throw Error(p, "cannot write image");
-          continue;
-        }
-        OrderedVideo& v = *videos[c];
-        std::lock_guard<std::mutex> lock(v.mutex);
-        v.pending.emplace(f, std::move(img));
-        for (auto it = v.pending.find(v.next); it != v.pending.end(); it = v.pending.find(v.next)) {
-          v.writer.write(it->second);
-          v.pending.erase(it);
-          ++v.next;
+        const int c = static_cast<int>(job / runs), run = static_cast<int>(job % runs);
+        for (int i = run * run_frames; i < std::min(nf, (run + 1) * run_frames) && !failed; ++i) {
+          const int f = i + (seq.offsets.empty() ? 0 : seq.offsets[c]);  // truth frame shown
+          exposure.clear();
+          if (blur)
+            for (int k = 0; k < instants; ++k)
+              exposure.push_back(
+                  seq.pose_at_frame(f + shutter_frames * ((k + 0.5) / instants - 0.5)));
+          View view = renderer.Render(seq.pose_at_frame(f), rig.cameras[c], exposure);
+          if (f >= 0 && f < nf) (*views)[f][c] = std::move(view.tags);
+          cv::Mat img = FinishFrame(view.linear, responses[c], seq.noise_seed, c, i);
+          if (c == 0 && keep && keep->count(i)) {
+            std::lock_guard<std::mutex> lock(keep_mutex);
+            (*keep)[i] = img.clone();
+          }
+          if (!video) {
+            const fs::path p = FramePath(dir, rig.cameras[c].name, i);
+            if (!cv::imwrite(p.string(), img, png_params)) throw Error(p, "cannot write image");
+            continue;
+          }
+          OrderedVideo& v = *videos[c];
+          std::lock_guard<std::mutex> lock(v.mutex);
+          v.pending.emplace(i, std::move(img));
+          for (auto it = v.pending.find(v.next); it != v.pending.end();
+               it = v.pending.find(v.next)) {
+            v.writer.write(it->second);
+            v.pending.erase(it);
+            ++v.next;
+          }
+          if (v.next == nf) v.writer.release();
         }
       }
     } catch (...) {
@@ -165,6 +204,7 @@ double RenderSequence(const ik::Skeleton& skeleton, const std::vector<Eigen::Vec
     if (!fs::exists(v->path) || fs::file_size(v->path) == 0)
       throw Error(v->path, "the video writer produced no file");
   }
+  if (cpu_s) *cpu_s = static_cast<double>(std::clock() - cpu0) / CLOCKS_PER_SEC;
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
@@ -174,7 +214,7 @@ std::string TracksCsv(const std::vector<std::vector<std::vector<TagView>>>& view
   tracks << "frame,camera,tag,corner,u,v,visible\n";
   for (size_t f = 0; f < views.size(); ++f) {
     for (size_t c = 0; c < views[f].size(); ++c) {
-      for (const TagView& tv : views[f][c]) {
+      for (const TagView& tv : views[f][c]) {  // empty: a frame the video does not show
         for (int k : {0, 1, 2, 3, -1}) {
           const Eigen::Vector2d& px = tv.px[k < 0 ? 4 : k];
           tracks << f << ',' << rig.cameras[c].name << ',' << tv.tag << ',' << k << ','
@@ -218,6 +258,10 @@ bool SynthOptions::IsValid(std::string* error) const {
   if (preset == "realistic" && (width % 2 || height % 2))
     return fail("size must be even for H.264 video (preset realistic)");
   if (threads < 1 || threads > 256) return fail("threads must be 1-256");
+  if (offsets < 0 || offsets > 1000) return fail("offsets must be 0-1000 frames");
+  if (!(subject_error_pct >= 0 && subject_error_pct < 100))
+    return fail("subject_error_pct must be in [0, 100)");
+  if (!(exposure_s >= 0 && exposure_s * fps <= 1)) return fail("exposure_s must be 0-1/fps");
   if (supersample < 1 || supersample > 8) return fail("supersample must be 1-8");
   if (out.empty()) return fail("no output folder (--out)");
   return true;
@@ -241,13 +285,36 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
   fs::remove_all(tmp, ec);
 
   try {
-    const Scene scene = MakeScene(options.scene);
+    // The subject travels along the line rig's track; it moves in place in the ring.
+    SceneOptions scene_options;
+    scene_options.travel = options.rig == "muybridge-line";
+    scene_options.bvh = options.bvh;
+    Scene scene = MakeScene(options.scene, scene_options);
+    // The template handed to the pipeline (TAKE/subject.json) and the true subject, which
+    // is rendered and described by truth/.
+    const ik::Skeleton template_subject = scene.subject;
+    if (options.subject_error_pct > 0)
+      scene.subject = PerturbSubject(template_subject, options.subject_error_pct, options.seed);
     const ik::Skeleton& subject = scene.subject;
     const Rig rig = MakeRig(options.rig, options.cameras, options.width, options.height, scene,
-                            options.seed, options.frames / options.fps);
+                            options.seed, options.frames / options.fps, options.preset);
     const int nc = static_cast<int>(rig.cameras.size());
     const int nf = options.frames;
     const bool video = options.preset == "realistic";
+    // Frame offsets of video/ (truth/offsets.json).
+    std::vector<int> offsets(nc, 0);
+    if (options.offsets > 0) {
+      for (int c = 0; c < nc; ++c) {
+        SplitMix64 rng(options.seed, static_cast<uint64_t>(c), 0, 0x4F4646ull /* "OFF" */);
+        offsets[c] =
+            std::min(options.offsets,
+                     static_cast<int>(std::floor(rng.Uniform() * (2 * options.offsets + 1))) -
+                         options.offsets);
+      }
+    }
+    RenderOptions render;
+    render.supersample = options.supersample;
+    render.backdrop = MakeBackdrop(options.rig, rig);
 
     ik::Motion motion;
     motion.fps = options.fps;
@@ -273,24 +340,36 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
                 {"supersample", options.supersample},
                 {"video_format", video ? "mp4 (H.264)" : "png sequence"},
                 {"calib_frames", options.calib_frames},
-                {"cameras_json", !options.no_cameras}};
+                {"cameras_json", !options.no_cameras},
+                {"offsets_max", options.offsets},
+                {"subject_error_pct", options.subject_error_pct},
+                {"exposure_s", video ? options.exposure_s : 0.0}};
+    if (!options.bvh.empty()) info.raw["bvh"] = options.bvh.string();
     WriteTakeInfo(tmp / "take.json", info);
-    ik::WriteSubject(tmp / "subject.json", subject);
+    ik::WriteSubject(tmp / "subject.json", template_subject);
     if (!options.no_cameras) WriteRig(tmp / "cameras.json", rig);
 
     // video/ and the per-view truth; camera 0's frames for the contact sheet.
     std::map<int, cv::Mat> sheet_frames;
     for (int f : ContactSheetFrames(nf)) sheet_frames[f] = cv::Mat();
     std::vector<std::vector<std::vector<TagView>>> views;
+    Sequence seq;
+    seq.skeleton = &subject;
+    seq.pose_at_frame = [&scene, &options](double f) { return scene.pose_at(f / options.fps); };
+    seq.frames = nf;
+    seq.offsets = offsets;
+    seq.render = render;
+    seq.noise_seed = options.seed;
+    double video_cpu_s = 0, calib_cpu_s = 0;
     const double video_s =
-        RenderSequence(subject, motion.poses, rig, tmp / "video", video, options, options.seed, {},
-                       &views, options.contact_sheet.empty() ? nullptr : &sheet_frames);
+        RenderSequence(seq, rig, tmp / "video", video, options, &views,
+                       options.contact_sheet.empty() ? nullptr : &sheet_frames, &video_cpu_s);
 
     // calib/: the board alone, in sync across cameras.
     double calib_s = 0;
     int ground_cameras = 0;
     if (options.calib_frames > 0) {
-      const BoardSpec board = SynthBoardSpec();
+      const BoardSpec board = SynthBoardSpec(rig);
       for (const auto& m : subject.markers)
         if (board.Contains(m.tag_id))
           throw Error("synth: subject tag " + std::to_string(m.tag_id) +
@@ -299,13 +378,30 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
       WriteBoard(tmp / "calib" / "board.json", board);
       ik::Motion board_motion;
       board_motion.fps = options.fps;
-      board_motion.poses = BoardPath(scene, options.calib_frames);
+      board_motion.poses = BoardPath(scene, rig, board, options.calib_frames);
       for (int f = 0; f < options.calib_frames; ++f) board_motion.frames.push_back(f);
       std::vector<std::vector<std::vector<TagView>>> calib_views;
+      Sequence board_seq;
+      board_seq.skeleton = &board_skeleton;
+      // Between frames (the exposure's instants) the board's DOFs are interpolated linearly.
+      board_seq.pose_at_frame = [&board_motion](double f) {
+        const auto& p = board_motion.poses;
+        const double x = std::clamp(f, 0.0, static_cast<double>(p.size() - 1));
+        const size_t a = std::min(static_cast<size_t>(x), p.size() - 1);
+        const size_t b = std::min(a + 1, p.size() - 1);
+        const double w = x - static_cast<double>(a);
+        return Eigen::VectorXd((1 - w) * p[a] + w * p[b]);
+      };
+      board_seq.frames = options.calib_frames;
+      board_seq.render = render;
+      board_seq.render.segment_albedo = {kBoardAlbedo};
+      // The board is filmed against the plain backdrop (rigs_test renders the expected frame
+      // without a wall; Muybridge's wall there is left for later).
+      board_seq.render.backdrop = Backdrop{};
       // Another noise seed than video/'s, so that the two never share a noise pattern.
-      calib_s =
-          RenderSequence(board_skeleton, board_motion.poses, rig, tmp / "calib", video, options,
-                         options.seed ^ 0xCA11B0A8u, {kBoardAlbedo}, &calib_views, nullptr);
+      board_seq.noise_seed = options.seed ^ 0xCA11B0A8u;
+      calib_s = RenderSequence(board_seq, rig, tmp / "calib", video, options, &calib_views, nullptr,
+                               &calib_cpu_s);
       const int first_ground = options.calib_frames - SynthOptions::kCalibGroundFrames;
       for (int c = 0; c < nc; ++c) {
         int fewest = std::numeric_limits<int>::max();
@@ -337,7 +433,8 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
       const auto corners = ik::MarkerCornersInWorld(subject, world);
       for (size_t m = 0; m < subject.markers.size(); ++m) {
         int ncams = 0;
-        for (int c = 0; c < nc; ++c) ncams += views[f][c][m].visible ? 1 : 0;
+        for (int c = 0; c < nc; ++c)
+          ncams += !views[f][c].empty() && views[f][c][m].visible ? 1 : 0;
         for (int k = 0; k < 4; ++k) {
           tracking::Marker3d mk;
           mk.frame = f;
@@ -352,7 +449,30 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
     tracking::WriteMarkers3dCsv(truth / "markers3d.csv", markers);
     WriteFileAtomic(truth / "tracks2d.csv", TracksCsv(views, rig));
     WriteFileAtomic(truth / "contacts.csv", ContactsCsv(scene, motion));
-    const nlohmann::json timing = {{"video_s", video_s}, {"calib_s", calib_s}};
+    if (options.offsets > 0) {
+      nlohmann::json off = nlohmann::json::object();
+      for (int c = 0; c < nc; ++c) off[rig.cameras[c].name] = offsets[c];
+      WriteFileAtomic(truth / "offsets.json", off.dump(2) + "\n");
+    }
+    {
+      nlohmann::json sensor = nlohmann::json::object();
+      for (int c = 0; c < nc; ++c) {
+        const CameraResponse r = PresetResponse(options.preset, options.seed, c);
+        sensor[rig.cameras[c].name] = {{"gain", r.gain},
+                                       {"vignetting", r.vignetting},
+                                       {"read_noise", r.read_noise},
+                                       {"full_well", r.full_well},
+                                       {"exposure_s", video ? options.exposure_s : 0.0}};
+      }
+      WriteFileAtomic(truth / "sensor.json", sensor.dump(2) + "\n");
+    }
+    // Wall clock, and the CPU time of all threads (the wall clock on an idle machine is
+    // about cpu / threads; on a shared one the wall clock says little).
+    const nlohmann::json timing = {{"video_s", video_s},
+                                   {"calib_s", calib_s},
+                                   {"video_cpu_s", video_cpu_s},
+                                   {"calib_cpu_s", calib_cpu_s},
+                                   {"threads", options.threads}};
     WriteFileAtomic(truth / "timing.json", timing.dump(2) + "\n");
 
     if (fs::exists(out, ec)) fs::remove(out, ec);  // an empty folder, checked above

@@ -46,6 +46,23 @@ struct SynthOptions {
   static constexpr int kCalibGroundFrames = 24;  // the board lies still on the ground
   // A contact sheet PNG of the video (ContactSheet below) is written here when not empty.
   std::filesystem::path contact_sheet;
+  // human-walk / human-run: drive the human from this BVH recording (CMU skeleton naming)
+  // instead of the closed-form gait, when not empty (MakeScene(name, SceneOptions)).
+  std::filesystem::path bvh;
+  // Each camera's video/ gets a constant frame offset drawn (from the seed) from
+  // -offsets...offsets (cam00 included): frame i of camera c's video shows the scene at truth
+  // frame i + offset_c (DESIGN.md §4), recorded in truth/offsets.json. calib/ stays in sync.
+  // Truth stays in truth frames: the truth/tracks2d.csv rows of (frame f, camera c) are what
+  // c's video frame f - offset_c shows; rows whose video frame is outside [0, frames) are left
+  // out (and truth/markers3d.csv's ncams counts only the views present).
+  int offsets = 0;
+  // The true subject (rendered, and written to truth/: subject.json, motion.csv, joints3d,
+  // markers3d, tracks2d) differs from the template TAKE/subject.json by up to this many per
+  // cent in segment lengths and marker placements (PerturbSubject, seeded by `seed`). 0: same.
+  double subject_error_pct = 0;
+  // Shutter time (realistic preset): each frame integrates the scene over
+  // [t - exposure_s / 2, t + exposure_s / 2], one instant per supersample position.
+  double exposure_s = 1e-3;
   // Checks values and that the scene/rig/preset exist; false with a one-line reason.
   bool IsValid(std::string* error) const;
 };
@@ -72,10 +89,24 @@ struct Scene {
   double contact_height_m = 0.01;
 };
 
-// Scene names MakeScene knows, and those DESIGN.md §3 lists that are not built yet.
+// How MakeScene builds a scene.
+struct SceneOptions {
+  // false: the subject moves in place, as on a treadmill (the ground under stance feet
+  // moves backwards), so that the ring rig keeps it framed; true: it travels along +z at
+  // its gait's speed with stance feet still (for the muybridge-line rig). Ignored by leg.
+  bool travel = false;
+  // human-walk / human-run: a BVH recording (CMU skeleton naming) that drives the human
+  // instead of the closed-form gait; pose_at(t) interpolates it. Empty: the closed form.
+  // Other scenes throw Error when it is set.
+  std::filesystem::path bvh;
+};
+
+// Scene names MakeScene knows: leg, human-walk, human-run, horse-gallop.
 std::vector<std::string> AvailableScenes();
-// Throws Error for an unknown scene name.
-Scene MakeScene(const std::string& name);
+// Throws Error for an unknown scene name (or a BVH file that cannot be used).
+Scene MakeScene(const std::string& name, const SceneOptions& options);
+Scene MakeScene(const std::string& name);  // default SceneOptions: in place, closed form
+Scene MakeScene(const std::string& name, const std::filesystem::path& bvh);  // in place
 // Cameras named cam00, cam01, ... Throws Error for an unknown rig name.
 // "muybridge-line" (count >= 4): two lines of count/2 cameras (the first line gets the odd
 // one) at ±D across the track, 1.5 m high, looking across it; the track is the path of the
@@ -83,14 +114,29 @@ Scene MakeScene(const std::string& name);
 // volume_radius at each end. Cameras are spaced evenly along it, and the lens is chosen so
 // that a camera's horizontal field at the track centre spans 2.4 spacings (every path point
 // is then seen by at least two cameras of each line) and its vertical field the volume.
+// Lenses, by `preset` (every draw from `seed`):
+//  - "" (the default): every camera has the rig's nominal focal length, square pixels and
+//    no distortion; the principal point is off the image centre by up to ±0.5 % per axis.
+//  - "clean": as "", with each camera's focal length off the nominal by up to ±2 % (fx/fy
+//    within ±0.1 % of each other): still undistorted pinholes.
+//  - "realistic": as "clean", plus OpenCV-model distortion of an ordinary lens,
+//    dist = {k1, k2, p1, p2, k3}: k1 in [-0.20, -0.05] (barrel), k2 in [0, 0.4]·|k1|,
+//    p1, p2 within ±5e-4, k3 = 0.
 Rig MakeRig(const std::string& name, int count, int width, int height, const Scene& scene,
-            unsigned seed, double duration_s = 1.0);
+            unsigned seed, double duration_s = 1.0, const std::string& preset = "");
 
 // ---- Calibration board -------------------------------------------------------------------
 
 // The board synthetic takes film in calib/: 5 x 7 tag36h11 tags of 8 cm with 2 cm gaps
 // (their white borders touch), ids from 300.
 BoardSpec SynthBoardSpec();
+// The board for `rig`: the default one when, lying on the ground at the origin, its median
+// tag's shortest edge is at least 24 px in every camera that sees it within 72° of its
+// normal (or within 2° of the least oblique camera, when none does; and for images under
+// 640 px wide, where no board helps); otherwise 4 x 6 tags of
+// the smallest whole-centimetre size (up to 40 cm) that reaches it, gaps a quarter of a tag.
+// calib/board.json records the spec, so the calibrator reads whatever it is.
+BoardSpec SynthBoardSpec(const Rig& rig);
 // The board's plate is printed white, like the tags' borders.
 constexpr double kBoardAlbedo = 0.8;
 // The board as a skeleton for the renderer: one free root "board" (Euler order yxz, so the
@@ -103,6 +149,12 @@ ik::Skeleton BoardSkeleton(const BoardSpec& board);
 // volume), then down onto the ground, then still, face up at the world origin (the zero
 // pose, world_from_board = identity) for the last SynthOptions::kCalibGroundFrames frames.
 std::vector<Eigen::VectorXd> BoardPath(const Scene& scene, int frames);
+// The same path fitted to `rig` and `board`: it sweeps the spread of the points the cameras
+// look at (at least ±0.6 volume radii about the volume centre, as above), with two turns
+// about the vertical when that spread is wide (a line), and the upright board's lowest edge
+// stays clear of the ground.
+std::vector<Eigen::VectorXd> BoardPath(const Scene& scene, const Rig& rig,
+                                       const BoardSpec& board, int frames);
 
 // ---- Contact sheet -----------------------------------------------------------------------
 
@@ -118,6 +170,30 @@ cv::Mat MakeContactSheet(const std::vector<cv::Mat>& frames, const std::vector<i
 
 // ---- Rendering ---------------------------------------------------------------------------
 
+// Muybridge's backdrop: a dark wall with white vertical lines every line_spacing_m, each
+// numbered near its top, standing on the ground. Walls are one-sided: seen only from the
+// side their normal faces (so that two facing camera lines each see the wall across the
+// track, through the wall in front of them).
+struct Backdrop {
+  enum class Shape {
+    kNone,      // a plain dark backdrop beyond the ground (no wall)
+    kCorridor,  // two walls parallel to `along`, at ±distance_m across from `center`, facing it
+    kCylinder,  // a wall on a vertical cylinder about `center` of radius distance_m, facing in
+  };
+  Shape shape = Shape::kNone;
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();  // on the ground (y ignored)
+  Eigen::Vector3d along = Eigen::Vector3d::UnitX();  // corridor: the walls' direction
+  double distance_m = 5;
+  double height_m = 3.2;
+  double line_spacing_m = 0.5334;  // 21 inches, as on Muybridge's shed at Palo Alto
+  // Corridor: the wall coordinate (metres along `along` from `center`) of line number 0.
+  double first_line_m = -10;
+};
+// The backdrop that suits a rig made by MakeRig: a corridor for "muybridge-line" (each
+// wall 0.6 of the way from the track's centre line to the other line of cameras), a
+// cylinder at 1.6 times the ring's radius for "ring".
+Backdrop MakeBackdrop(const std::string& rig_name, const Rig& rig);
+
 struct RenderOptions {
   int supersample = 3;  // samples per pixel along each axis, box-filtered down
   // Truth visibility (DESIGN.md §4):
@@ -127,6 +203,7 @@ struct RenderOptions {
   // Albedo of each joint's body (index = joint); joints past its end take the built-in dark
   // palette of a mocap suit. The calibration board is white (kBoardAlbedo).
   std::vector<double> segment_albedo;
+  Backdrop backdrop;
   bool IsValid(std::string* error) const;
 };
 
@@ -151,9 +228,12 @@ struct View {
 
 // Renders a subject with a z-buffer: bodies as Lambert-shaded boxes (a grey level per
 // segment), tags as textured quads exactly at their marker poses (official images with
-// their white border), a ground plane with a faint checker and a plain backdrop. Sampled
+// their white border), a ground plane with a faint checker and the backdrop. Sampled
 // `supersample`² times per pixel (texture lookups nearest at each sample) and box-filtered.
-// The camera is taken as an ideal pinhole (its distortion is not applied here).
+// A camera with distortion: the ideal pinhole image is rendered over a wider field (the same
+// focal length, enlarged so that every output pixel's undistorted position lies inside it)
+// and resampled into the distorted image with cv::remap (bilinear), each output pixel taking
+// the ideal image at its cv::undistortPoints position (maps computed once per camera).
 // Holds its buffers between calls: use one Renderer per thread.
 class Renderer {
  public:
@@ -162,16 +242,40 @@ class Renderer {
   ~Renderer();
   Renderer(const Renderer&) = delete;
   Renderer& operator=(const Renderer&) = delete;
-  View Render(const Eigen::VectorXd& dofs, const Camera& camera);
+  // `dofs`: the pose at the frame's instant, which the truth (View::tags) describes and,
+  // when `exposure` is empty, the image shows. `exposure`: poses at instants spread evenly
+  // across the shutter interval (motion blur): supersample position k of supersample² (a
+  // fixed scrambled order) shows exposure[k · n / supersample²], so blur costs no extra
+  // samples; n at most supersample².
+  View Render(const Eigen::VectorXd& dofs, const Camera& camera,
+              const std::vector<Eigen::VectorXd>& exposure = {});
 
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
 
-// The camera's post-processing and encoding: "clean" encodes with the sRGB curve;
-// "realistic" adds Gaussian sensor noise (σ = 2 grey levels of the encoded 0-255 scale)
-// drawn from a generator seeded by (seed, camera, frame). Returns 8-bit grey.
+// A camera's sensor, applied to the linear image before encoding.
+struct CameraResponse {
+  double gain = 1;        // exposure gain on linear light
+  double vignetting = 0;  // radial fall-off: the image corners get (1 - vignetting) of the centre
+  double read_noise = 0;  // Gaussian σ, grey levels of the encoded 0-255 scale
+  // Shot noise: photo-electrons at linear level 1 (variance of a level L: L / full_well in
+  // linear light); 0: none.
+  double full_well = 0;
+};
+// The preset's response of camera `camera`: "clean" none (gain 1); "realistic" gain drawn
+// from (seed, camera) uniform in [0.9, 1.1], vignetting 0.2, read noise σ = 2 grey levels,
+// shot noise with a full well of 4000 electrons (σ ≈ 1.6 % of the signal at full scale).
+CameraResponse PresetResponse(const std::string& preset, unsigned seed, int camera);
+
+// The camera's post-processing and encoding, in this order: gain and vignetting on linear
+// light, shot noise, the sRGB curve, read noise, rounding to 8-bit grey. The noise comes
+// from a generator seeded by (seed, camera, frame), so the result does not depend on threads.
+cv::Mat FinishFrame(const cv::Mat& linear, const CameraResponse& response, unsigned seed,
+                    int camera, int frame);
+// The older form: "clean" encodes with the sRGB curve; "realistic" adds the read noise only
+// (σ = 2 grey levels; no gain, vignetting or shot noise).
 cv::Mat FinishFrame(const cv::Mat& linear, const std::string& preset, unsigned seed, int camera,
                     int frame);
 // The sRGB curve: linear [0, 1] to encoded [0, 1], and back.
@@ -187,7 +291,12 @@ double SrgbDecode(double encoded);
 // (BoardPath), in sync across cameras, and truth/calib_motion.csv (the board's pose per
 // frame, BoardSkeleton's DOFs), truth/calib_tracks2d.csv (as tracks2d.csv, for the board's
 // tags) and truth/calib.json ({"ground_frames": [first, last]}). With contact_sheet: that
-// PNG of camera cam00's video frames.
+// PNG of camera cam00's video frames. truth/sensor.json gives each camera's CameraResponse
+// and exposure; truth/offsets.json the frame offsets (SynthOptions::offsets > 0).
+// The subject travels for the muybridge-line rig (SceneOptions::travel) and moves in place
+// in the ring; the backdrop is MakeBackdrop's; lenses are MakeRig's for the preset;
+// "realistic" frames are rendered with motion blur over exposure_s and finished with
+// PresetResponse, "clean" ones are sharp and finished without noise.
 // Writes into a temporary folder beside `out` and renames it at the end, so a failure
 // leaves nothing half-written. Throws Error when `out` exists and is not empty, or when
 // the options are not valid.
