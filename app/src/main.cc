@@ -9,6 +9,7 @@
 #include "muybridge/capture/io.h"
 #include "muybridge/synth/synth.h"
 #include "pipeline.h"
+#include "retarget_stage.h"
 
 #ifndef MUYBRIDGE_VERSION
 #define MUYBRIDGE_VERSION "0.0.0"
@@ -67,7 +68,8 @@ int main(int argc, char** argv) {
   // synth
   muybridge::synth::SynthOptions so;
   std::string size = "1280x720", bvh, contact_sheet;
-  double offsets = 0, subject_error = 0;
+  int offsets = 0;
+  double subject_error = 0;
   bool no_cameras = false;
   std::string synth_out;
   auto* synth = cli.add_subcommand("synth", "Render a Muybridge-style synthetic take with full ground truth (truth/).");
@@ -79,9 +81,11 @@ int main(int argc, char** argv) {
   synth->add_option("--size", size, "image size WIDTHxHEIGHT")->capture_default_str();
   synth->add_option("--preset", so.preset, "clean (PNG, no noise) | realistic (H.264, noise)")->capture_default_str();
   synth->add_option("--seed", so.seed, "random seed (same seed, same bytes)")->capture_default_str();
-  synth->add_option("--bvh", bvh, "drive the human from a BVH file (not available yet)");
-  synth->add_option("--offsets", offsets, "per-camera frame offsets up to MAX (not available yet)");
-  synth->add_option("--subject-error", subject_error, "true subject off the template by up to PCT % (not available yet)");
+  synth->add_option("--bvh", bvh, "drive human-walk / human-run from a BVH recording (CMU naming)");
+  synth->add_option("--offsets", offsets, "per-camera constant frame offsets drawn from -MAX..MAX (truth/offsets.json)")
+      ->capture_default_str();
+  synth->add_option("--subject-error", subject_error, "true subject (truth/subject.json) off the template by up to PCT %")
+      ->capture_default_str();
   synth->add_flag("--no-cameras", no_cameras, "leave cameras.json out (calibrate from calib/)");
   synth->add_option("--contact-sheet", contact_sheet, "write a contact sheet PNG of cam00's frames");
   synth->add_option("--threads", so.threads, "render threads (output does not depend on it)")->capture_default_str();
@@ -107,31 +111,69 @@ int main(int argc, char** argv) {
   track->add_option("--threads", track_opt.threads, "cameras processed in parallel")->capture_default_str();
   track->add_option("--decimate", track_opt.quad_decimate, "apriltag quad_decimate")->capture_default_str();
   track->add_option("--transfer", track_opt.transfer,
-                    "the video's transfer curve: srgb (undone before detection) | linear")
+                    "the video's transfer curve: srgb (edges fitted in linear light; default) | linear "
+                    "(frames stored linear)")
+      ->capture_default_str();
+  track->add_flag("--full-frame", track_opt.full_frame,
+                  "detect on every whole frame instead of temporal tracking (slower)");
+  track->add_option("--full-frame-every", track_opt.full_frame_every,
+                    "temporal tracking: a full-frame pass at least every N frames")
+      ->capture_default_str();
+  track->add_option("--max-offset", track_opt.max_offset,
+                    "search per-camera frame offsets within +-N frames (0: cameras in sync)")
       ->capture_default_str();
 
   // triangulate
   std::string dir;
-  auto* tri = cli.add_subcommand("triangulate", "Triangulate tag corners -> DIR/markers3d.csv, DIR/markers.trc.");
+  app::TriangulateStageOptions tri_opt;
+  auto* tri = cli.add_subcommand("triangulate", "Triangulate tag corners -> DIR/markers3d.csv, DIR/markers.trc, "
+                                                "DIR/single_view2d.csv, DIR/gaps.csv.");
   tri->add_option("DIR", dir, "results folder")->required();
+  tri->add_option("--max-gap", tri_opt.max_gap_frames, "fill gaps up to N frames (0: none)")->capture_default_str();
 
   // solve
   app::SolveStageOptions solve_opt;
-  std::string smooth = "off";
+  std::string smooth = solve_opt.smooth ? "on" : "off";
   auto* solve = cli.add_subcommand("solve", "Fit the skeleton by inverse kinematics -> DIR/motion.csv, motion.mot, "
                                             "joints3d.csv, ik_residuals.csv.");
   solve->add_option("DIR", dir, "results folder")->required();
   solve->add_option("--solver", solve_opt.solver,
                     "ceres (default) | gradient-descent (the lecture notes' baseline)")->capture_default_str();
-  solve->add_option("--fit", solve_opt.fit, "markers (fit to triangulated markers; default) | 2d (not available yet)")
+  solve->add_option("--fit", solve_opt.fit,
+                    "markers (fit to the triangulated markers; default: 20x faster) | 2d (fit to the 2D tag "
+                    "corners through the cameras; a tag seen by one camera counts)")
       ->capture_default_str();
-  solve->add_option("--smooth", smooth, "off (per-frame; default) | on (not available yet)")->capture_default_str();
+  solve->add_option("--subject", solve_opt.subject,
+                    "template (use DIR/inputs/subject.json as it is; default) | calibrate (estimate segment "
+                    "lengths and marker placements from the take first -> DIR/subject.json)")
+      ->capture_default_str();
+  solve->add_option("--smooth", smooth,
+                    "off (per-frame solve; default: the more accurate on the horse take) | on (then a "
+                    "sliding-window solve with a joint-acceleration penalty; for noisy markers)")
+      ->capture_default_str();
 
   // export
   std::string format = "glb";
   auto* exp = cli.add_subcommand("export", "Export the solved motion -> DIR/clip.glb (or .gltf, .bvh).");
   exp->add_option("DIR", dir, "results folder")->required();
   exp->add_option("--format", format, "glb | gltf | bvh")->capture_default_str();
+
+  // retarget
+  app::RetargetStageOptions ret_opt;
+  std::string ret_target, ret_map;
+  bool ret_no_plant = false;
+  auto* ret = cli.add_subcommand("retarget", "Retarget the solved motion onto another character -> "
+                                             "DIR/retarget/<stem>.glb (+ .bvh), <stem>.json.");
+  ret->add_option("DIR", dir, "results folder")->required();
+  ret->add_option("--target", ret_target, "target character: .glb/.gltf (its skin), .bvh or subject .json")
+      ->required();
+  ret->add_option("--map", ret_map, "joint map JSON {source: target} (default: a shipped map that fits the "
+                                    "target, else joints matched by name)");
+  ret->add_flag("--in-place", ret_opt.in_place, "keep the root over the origin");
+  ret->add_flag("--no-plant", ret_no_plant, "do not plant the feet during contacts");
+  std::string ret_source;
+  ret->add_option("--source", ret_source, "a BVH recording (e.g. CMU) as the motion source instead of "
+                                          "DIR/motion.csv");
 
   // report
   std::string truth;
@@ -148,6 +190,10 @@ int main(int argc, char** argv) {
   proc->add_option("TAKE", takes, "take folders, or folders that hold take folders")->required();
   proc->add_option("--out", proc_out, "output folder")->capture_default_str();
   proc->add_option("--jobs", proc_opt.jobs, "takes processed in parallel")->capture_default_str();
+  auto* proc_target = proc->add_option("--target", proc_opt.target,
+                                       "retarget each take onto this character (.glb/.gltf, .bvh, subject .json)");
+  proc->add_option("--map", proc_opt.map, "joint map for --target (default: a shipped map that fits)")
+      ->needs(proc_target);
 
   try {
     cli.parse(argc, argv);
@@ -158,9 +204,9 @@ int main(int argc, char** argv) {
   try {
     if (*synth) {
       ParseSize(size, &so.width, &so.height);
-      if (!bvh.empty()) throw Error("synth: --bvh is not available yet");
-      if (offsets != 0) throw Error("synth: --offsets is not available yet");
-      if (subject_error != 0) throw Error("synth: --subject-error is not available yet");
+      so.bvh = bvh;
+      so.offsets = offsets;
+      so.subject_error_pct = subject_error;
       so.no_cameras = no_cameras;
       so.contact_sheet = contact_sheet;
       so.calib_frames = muybridge::synth::SynthOptions::kCalibFrames;  // calib/ in every take
@@ -180,7 +226,7 @@ int main(int argc, char** argv) {
       app::RunTrack(take_dir, out_dir, track_opt);
       std::cout << "wrote " << (fs::path(out_dir) / "tracks2d.csv").string() << "\n";
     } else if (*tri) {
-      app::RunTriangulate(dir);
+      app::RunTriangulate(dir, tri_opt);
       std::cout << "wrote " << (fs::path(dir) / "markers3d.csv").string() << "\n";
     } else if (*solve) {
       if (smooth != "on" && smooth != "off") throw Error("solve: --smooth must be 'on' or 'off'");
@@ -190,6 +236,16 @@ int main(int argc, char** argv) {
     } else if (*exp) {
       app::RunExport(dir, format);
       std::cout << "exported " << format << " into " << dir << "\n";
+    } else if (*ret) {
+      ret_opt.target = ret_target;
+      ret_opt.map = ret_map;
+      ret_opt.plant = !ret_no_plant;
+      ret_opt.source_bvh = ret_source;
+      const auto figures = app::RunRetarget(dir, ret_opt);
+      std::cout << "wrote " << (fs::path(dir) / "retarget").string() << ": foot_skate_mm "
+                << figures["foot_skate_mm"] << ", joint_limit_violations "
+                << figures["joint_limit_violations"] << ", map " << figures["map"].get<std::string>()
+                << "\n";
     } else if (*rep) {
       const auto r = app::RunReport(dir, truth);
       PrintHeadline(r);

@@ -9,9 +9,13 @@
 #include "muybridge/capture/take.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/ik/motion.h"
+#include "muybridge/ik/smoothing.h"
 #include "muybridge/ik/solver.h"
 #include "muybridge/retarget/export.h"
+#include "muybridge/tracking/offsets.h"
 #include "muybridge/tracking/tracks.h"
+#include "muybridge/tracking/trajectories.h"
+#include "subject_stage.h"
 
 namespace muybridge::app {
 namespace fs = std::filesystem;
@@ -41,24 +45,52 @@ json ReadStageRecord(const fs::path& dir, const std::string& stage) {
   return ReadJsonFile(p);
 }
 
+bool TrackStageOptions::IsValid(std::string* error) const {
+  if (transfer != "srgb" && transfer != "linear") {
+    *error = "--transfer must be 'srgb' or 'linear'";
+    return false;
+  }
+  if (threads < 1) {
+    *error = "--threads must be at least 1";
+    return false;
+  }
+  if (max_offset < 0 || max_offset > 1000) {
+    *error = "--max-offset must be 0..1000 frames";
+    return false;
+  }
+  return true;
+}
+
+bool TriangulateStageOptions::IsValid(std::string* error) const {
+  if (max_gap_frames < 0) {
+    *error = "--max-gap must be 0 or more frames";
+    return false;
+  }
+  return true;
+}
+
 void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOptions& options,
               const fs::path& cameras_json) {
   const auto t0 = std::chrono::steady_clock::now();
+  std::string err;
+  if (!options.IsValid(&err)) throw Error("track: " + err);
   const TakeInfo take = ReadTakeInfo(take_dir);
   const ik::Skeleton subject = ik::ReadSubject(take.subject_path());
   const fs::path rig_path = cameras_json.empty() ? take.cameras_path() : cameras_json;
   std::error_code ec;
   if (!fs::exists(rig_path, ec))
-    throw Error(rig_path, "not found (calibration from calib/ comes with 'muybridge calibrate', not available yet)");
+    throw Error(rig_path, "not found (calibrate the rig from calib/ first: 'muybridge calibrate TAKE')");
   const Rig rig = ReadRig(rig_path);
   CheckRigMatchesTake(rig, take, rig_path);
   const fs::path video_dir = take.dir / "video";
   if (!fs::is_directory(video_dir, ec)) throw Error(video_dir, "video folder not found");
   // Open every source before any work so that a missing or broken file stops us early.
   int frames = 0;
+  std::map<std::string, int> frame_counts;
   for (const auto& cam : take.cameras) {
     FrameSource src(video_dir, cam);
     frames = std::max(frames, src.frame_count());
+    frame_counts[cam] = src.frame_count();
     const int ci = rig.Find(cam);
     cv::Mat first;
     if (!src.Next(&first)) throw Error(src.path(), "no frames");
@@ -72,43 +104,85 @@ void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOpt
   topt.threads = options.threads;
   topt.detector.family = take.tag_family;
   topt.detector.quad_decimate = options.quad_decimate;
-  if (options.transfer != "srgb" && options.transfer != "linear")
-    throw Error("track: --transfer must be 'srgb' or 'linear'");
   topt.detector.linearize_srgb = options.transfer == "srgb";
+  // Corners from edges fitted in linear light, and the geometry checks, whichever way tags
+  // are found: the full-frame option changes only the search.
+  topt.detector.fit_edges_linear = true;
+  topt.filter.enabled = true;
+  topt.temporal = !options.full_frame;
+  topt.temporal_options.full_frame_every = options.full_frame_every;
   for (const auto& m : subject.markers) topt.accept_ids.insert(m.tag_id);
-  std::string err;
   if (!topt.IsValid(&err)) throw Error("track: " + err);
   tracking::TrackSummary summary;
-  const auto obs = tracking::TrackTake(video_dir, take.cameras, topt, &summary);
+  auto obs = tracking::TrackTake(video_dir, take.cameras, topt, &summary);
+  int num_frames = std::max(frames, summary.frames);
+
+  // Cameras not in sync: constant frame offsets from the data, tracks renumbered into the
+  // reference camera's clock.
+  const auto t_sync = std::chrono::steady_clock::now();
+  std::map<std::string, int> offsets;
+  for (const auto& cam : take.cameras) offsets[cam] = 0;
+  tracking::FrameOffsetSummary sync;
+  if (options.max_offset > 0 && take.cameras.size() >= 2) {
+    offsets = tracking::EstimateFrameOffsets(rig, obs, options.max_offset, &sync);
+    for (const auto& cam : take.cameras) offsets.emplace(cam, 0);
+    bool any = false;
+    for (const auto& [c, o] : offsets) any = any || o != 0;
+    // The take is as long as the reference camera's video.
+    if (any && frame_counts.count(sync.reference) && frame_counts[sync.reference] > 0)
+      num_frames = frame_counts[sync.reference];
+    if (any) obs = tracking::ApplyFrameOffsets(obs, offsets, num_frames);
+  }
+  const double sync_s = Seconds(t_sync);
 
   // All inputs are good: write the self-contained results folder.
   fs::create_directories(dir / "inputs", ec);
   if (ec) throw Error(dir / "inputs", "cannot create folder: " + ec.message());
   tracking::WriteTracks2dCsv(dir / "tracks2d.csv", obs);
+  tracking::WriteFrameOffsets(dir / "offsets.json", offsets);
   TakeInfo copy = take;
   WriteTakeInfo(dir / "inputs" / "take.json", copy);
   ik::WriteSubject(dir / "inputs" / "subject.json", subject);
   WriteRig(dir / "inputs" / "cameras.json", rig);
   json source = {{"take", fs::absolute(take_dir).lexically_normal().string()},
-                 {"frames", std::max(frames, summary.frames)},
+                 {"frames", num_frames},
                  {"cameras", take.cameras},
                  {"cameras_from", fs::absolute(rig_path).lexically_normal().string()}};
   WriteFileAtomic(dir / "inputs" / "source.json", source.dump(2) + "\n");
+  json sync_rec = {{"max_offset", options.max_offset},
+                   {"reference", sync.reference},
+                   {"offsets", offsets},
+                   {"unresolved", sync.unresolved},
+                   {"cost_px", sync.cost_px},
+                   {"runner_up_px", sync.runner_up_px},
+                   {"seconds", sync_s}};
   WriteStageRecord(dir, "track",
                    {{"decode_s", summary.timing.decode_s},
                     {"detect_s", summary.timing.detect_s},
+                    {"full_frame_s", summary.timing.full_frame_s},
+                    {"roi_s", summary.timing.roi_s},
+                    {"flow_s", summary.timing.flow_s},
                     {"wall_s", Seconds(t0)},
                     {"detections", summary.detections},
+                    {"tracked", summary.tracked},
+                    {"backfilled", summary.backfilled},
                     {"rejected", summary.rejected},
+                    {"rejected_geometry", summary.rejected_geometry},
+                    {"full_frame_passes", summary.full_frame_passes},
+                    {"roi_passes", summary.roi_passes},
                     {"frames", summary.frames},
                     {"threads", options.threads},
-                    {"transfer", options.transfer}});
+                    {"transfer", options.transfer},
+                    {"mode", options.full_frame ? "full-frame" : "temporal"},
+                    {"sync", sync_rec}});
 }
 
 static json ReadSource(const fs::path& dir) { return ReadJsonFile(dir / "inputs" / "source.json"); }
 
-void RunTriangulate(const fs::path& dir) {
+void RunTriangulate(const fs::path& dir, const TriangulateStageOptions& options) {
   RequireResultsFolder(dir);
+  std::string err;
+  if (!options.IsValid(&err)) throw Error("triangulate: " + err);
   const auto t0 = std::chrono::steady_clock::now();
   const Rig rig = ReadRig(dir / "inputs" / "cameras.json");
   const TakeInfo take = ReadTakeInfo(dir / "inputs");
@@ -116,14 +190,36 @@ void RunTriangulate(const fs::path& dir) {
   const auto obs = tracking::ReadTracks2dCsv(dir / "tracks2d.csv");
   tracking::TriangulationOptions opt;
   tracking::TriangulationSummary summary;
-  const auto markers = tracking::Triangulate(rig, obs, opt, &summary);
+  auto markers = tracking::Triangulate(rig, obs, opt, &summary);
+  // Short gaps filled (filled = 1), long ones listed in gaps.csv.
+  tracking::GapFillOptions gopt;
+  gopt.max_gap_frames = options.max_gap_frames;
+  if (!gopt.IsValid(&err)) throw Error("triangulate: " + err);
+  tracking::GapFillSummary gaps;
+  tracking::FillGaps(&markers, gopt, &gaps);
+  // Views only one camera saw: kept as 2D observations for fitting to 2D.
+  const auto single = tracking::SingleViewObservations(obs, opt.min_cameras);
+  std::ostringstream gcsv;
+  gcsv << "tag,corner,first_frame,last_frame,length\n";
+  for (const auto& g : gaps.unfilled)
+    gcsv << g.tag << ',' << g.corner << ',' << g.first_frame << ',' << g.last_frame << ','
+         << g.length() << '\n';
   tracking::WriteMarkers3dCsv(dir / "markers3d.csv", markers);
   tracking::WriteTrc(dir / "markers.trc", markers, take.fps, source.value("frames", 0));
+  tracking::WriteTracks2dCsv(dir / "single_view2d.csv", single);
+  WriteFileAtomic(dir / "gaps.csv", gcsv.str());
   WriteStageRecord(dir, "triangulate",
                    {{"wall_s", Seconds(t0)},
                     {"points", summary.points},
                     {"dropped", summary.dropped},
                     {"outlier_views", summary.outlier_views},
+                    {"single_view", summary.single_view},
+                    {"single_view_rows", static_cast<long>(single.size())},
+                    {"max_gap_frames", options.max_gap_frames},
+                    {"filled_gaps", gaps.filled_gaps},
+                    {"filled_samples", gaps.filled_samples},
+                    {"long_gaps", gaps.long_gaps},
+                    {"long_gap_samples", gaps.long_gap_samples},
                     {"reprojection_rms_px", summary.reprojection_rms_px}});
 }
 
@@ -132,16 +228,24 @@ bool SolveStageOptions::IsValid(std::string* error) const {
     *error = "--solver must be 'ceres' or 'gradient-descent'";
     return false;
   }
-  if (fit != "markers") {
-    *error = fit == "2d" ? "--fit 2d (fitting to 2D tag corners) is not implemented yet; use --fit markers"
-                         : "--fit must be 'markers' or '2d'";
+  if (fit != "markers" && fit != "2d") {
+    *error = "--fit must be 'markers' or '2d'";
     return false;
   }
-  if (smooth) {
-    *error = "--smooth on (batch temporal smoothing) is not implemented yet; use --smooth off";
+  if (fit == "2d" && solver != "ceres") {
+    *error = "--fit 2d needs --solver ceres";
+    return false;
+  }
+  if (subject != "calibrate" && subject != "template") {
+    *error = "--subject must be 'calibrate' or 'template'";
     return false;
   }
   return true;
+}
+
+fs::path SolvedSubjectPath(const fs::path& dir) {
+  std::error_code ec;
+  return fs::exists(dir / "subject.json", ec) ? dir / "subject.json" : dir / "inputs" / "subject.json";
 }
 
 void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
@@ -149,25 +253,28 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   std::string err;
   if (!options.IsValid(&err)) throw Error("solve: " + err);
   const TakeInfo take = ReadTakeInfo(dir / "inputs");
-  const ik::Skeleton subject = ik::ReadSubject(dir / "inputs" / "subject.json");
+  const ik::Skeleton templ = ik::ReadSubject(dir / "inputs" / "subject.json");
   const json source = ReadSource(dir);
   const int frames = source.value("frames", 0);
-  const auto markers = tracking::ReadMarkers3dCsv(dir / "markers3d.csv");
+  const auto per_frame = ReadMarkerFrames(dir / "markers3d.csv", templ, frames);
 
-  std::vector<ik::FrameObservations> per_frame(static_cast<size_t>(std::max(frames, 0)));
-  for (int f = 0; f < frames; ++f) per_frame[f].frame = f;
-  for (const auto& m : markers) {
-    if (m.frame < 0 || m.frame >= frames) continue;
-    const int mi = subject.FindMarker(m.tag);
-    if (mi < 0 || m.corner < 0 || m.corner > 3) continue;
-    per_frame[m.frame].markers.push_back({mi, m.corner, m.x, m.filled ? 0.5 : 1.0});
+  // The subject: estimated from the take, or the template as it is.
+  const auto t_subject = std::chrono::steady_clock::now();
+  ik::Skeleton subject = templ;
+  json subject_record = nullptr;
+  if (options.subject == "calibrate") {
+    ik::SubjectCalibrationSummary cal;
+    subject = EstimateSubject(templ, per_frame, &cal);
+    subject_record = SubjectCalibrationReport(templ, subject, cal, nullptr);
+    subject_record["wall_s"] = Seconds(t_subject);
   }
+  const double subject_s = Seconds(t_subject);
 
   std::unique_ptr<ik::PoseSolver> solver;
+  const ik::IkOptions ik_options;
+  if (!ik_options.IsValid(&err)) throw Error("solve: " + err);
   if (options.solver == "ceres") {
-    ik::IkOptions o;
-    if (!o.IsValid(&err)) throw Error("solve: " + err);
-    solver = ik::MakeCeresSolver(subject, o);
+    solver = ik::MakeCeresSolver(subject, ik_options);
   } else {
     ik::GradientDescentOptions o;
     if (!o.IsValid(&err)) throw Error("solve: " + err);
@@ -175,7 +282,19 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   }
   ik::IkSummary summary;
   const auto t0 = std::chrono::steady_clock::now();
-  const auto results = ik::SolveSequence(subject, *solver, per_frame, &summary);
+  std::vector<ik::FrameResult> results;
+  if (options.fit == "2d") {
+    const Rig rig = ReadRig(dir / "inputs" / "cameras.json");
+    const auto corners = ReadCornerFrames(dir / "tracks2d.csv", subject, rig, frames);
+    results = SolveFit2d(subject, rig, corners, per_frame, &summary);
+  } else {
+    results = ik::SolveSequence(subject, *solver, per_frame, &summary);
+  }
+  if (options.smooth) {  // the per-frame solve is the smoothing's initial guess (smoothing.h)
+    ik::SmoothingOptions so;
+    so.fps = take.fps;
+    results = ik::SmoothSequence(subject, ik_options, so, per_frame, results, &summary);
+  }
   const double solve_s = Seconds(t0);
 
   ik::Motion motion;
@@ -190,6 +309,14 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
     motion.frames.push_back(r.frame);
     motion.poses.push_back(r.pose);
   }
+  // DIR/subject.json is the subject of motion.csv: written first, and removed when this solve
+  // used the template, so that later stages never pair a motion with another subject.
+  if (options.subject == "calibrate") {
+    ik::WriteSubject(dir / "subject.json", subject);
+  } else {
+    std::error_code ec;
+    fs::remove(dir / "subject.json", ec);
+  }
   ik::WriteMotionCsv(dir / "motion.csv", subject, motion);
   ik::WriteMotionMot(dir / "motion.mot", subject, motion);
   ik::WriteJoints3dCsv(dir / "joints3d.csv", subject, motion);
@@ -203,6 +330,9 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
                     {"mean_iterations", summary.mean_iterations},
                     {"solver", options.solver},
                     {"fit", options.fit},
+                    {"subject", options.subject},
+                    {"subject_calibration", subject_record},
+                    {"subject_s", subject_s},
                     {"smooth", options.smooth},
                     {"threads", 1}});
 }
@@ -210,7 +340,7 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
 void RunExport(const fs::path& dir, const std::string& format) {
   RequireResultsFolder(dir);
   const auto t0 = std::chrono::steady_clock::now();
-  const ik::Skeleton subject = ik::ReadSubject(dir / "inputs" / "subject.json");
+  const ik::Skeleton subject = ik::ReadSubject(SolvedSubjectPath(dir));
   const ik::Motion motion = ik::ReadMotionCsv(dir / "motion.csv", subject);
   if (motion.frames.empty()) throw Error(dir / "motion.csv", "no solved frames to export");
   fs::path out;

@@ -14,15 +14,27 @@ namespace muybridge::app {
 struct TrackStageOptions {
   int threads = 2;
   double quad_decimate = 1.0;
-  // The video's transfer curve: "srgb" (undo the sRGB curve before detection: corners sit
-  // where they truly are, 0.19 against 0.25 px RMS on the realistic leg take) or "linear"
-  // (frames used as they are). The default is "linear" for now because the 8-bit
-  // linearized frames lose small shaded tags (detection 0.92 against 0.97 on that take);
-  // issue 4 makes linearization lossless and then the default.
-  std::string transfer = "linear";
+  // The video's transfer curve: "srgb" (sRGB-encoded video, the default: quads are found on
+  // the frame as encoded and every detection's edges re-fitted in linear light, so that
+  // corners sit where they truly are and no tag is lost) or "linear" (frames used as they
+  // are, for footage stored linear).
+  std::string transfer = "srgb";
+  // false: temporal tracking (predicted crops, optical flow through short failures,
+  // geometry checks), the default; true: the foundation's full-frame detection on every
+  // frame with the library's corners (`track --full-frame`).
+  bool full_frame = false;
+  // Temporal tracking: a full-frame detection pass at least every this many frames (tags
+  // entering a view are found by these passes).
+  int full_frame_every = 4;
+  // Per-camera constant frame offsets searched within -max_offset..max_offset frames of the
+  // reference camera (0: cameras taken as in sync). Written to DIR/offsets.json.
+  int max_offset = 6;
+  bool IsValid(std::string* error) const;
 };
-// TAKE -> DIR/tracks2d.csv, DIR/inputs/{take.json, subject.json, cameras.json, source.json}.
-// `cameras_json` overrides TAKE/cameras.json when not empty.
+// TAKE -> DIR/tracks2d.csv, DIR/offsets.json, DIR/inputs/{take.json, subject.json,
+// cameras.json, source.json}. `cameras_json` overrides TAKE/cameras.json when not empty.
+// Frame offsets are estimated after tracking and tracks2d.csv is numbered in the reference
+// camera's clock (rows that fall outside the take's frames are dropped).
 void RunTrack(const std::filesystem::path& take, const std::filesystem::path& dir,
               const TrackStageOptions& options, const std::filesystem::path& cameras_json = {});
 
@@ -31,17 +43,39 @@ void RunTrack(const std::filesystem::path& take, const std::filesystem::path& di
 nlohmann::json RunCalibrate(const std::filesystem::path& take, const std::filesystem::path& out,
                             bool force, int threads);
 
-// DIR/tracks2d.csv -> DIR/markers3d.csv, DIR/markers.trc
-void RunTriangulate(const std::filesystem::path& dir);
+struct TriangulateStageOptions {
+  int max_gap_frames = 10;  // gaps up to this long are filled (filled = 1); 0: none
+  bool IsValid(std::string* error) const;
+};
+// DIR/tracks2d.csv -> DIR/markers3d.csv, DIR/markers.trc, DIR/single_view2d.csv (the views
+// that only one camera saw, tracks2d.csv's columns), DIR/gaps.csv (the gaps left unfilled).
+void RunTriangulate(const std::filesystem::path& dir,
+                    const TriangulateStageOptions& options = TriangulateStageOptions{});
 
 struct SolveStageOptions {
   std::string solver = "ceres";  // ceres | gradient-descent
-  std::string fit = "markers";   // markers (2d: a later issue)
-  bool smooth = false;           // (on: a later issue)
+  // markers: fit to the triangulated markers; 2d: fit to the 2D tag corners through the camera
+  // models (ik/fit2d.h; a tag seen by one camera still counts). markers is the default: 2d
+  // was 15 % more accurate on the demo take (0.031 against 0.036 deg) but 20x slower.
+  std::string fit = "markers";
+  // calibrate: estimate the subject's segment lengths and marker placements from the take
+  // (ik/subject_calibration.h), write it to DIR/subject.json, then solve with it fixed;
+  // template: solve with DIR/inputs/subject.json as it is. The default is template for now:
+  // calibration recovers the leg's lengths (a template 10 % off: 2.86 -> 0.83 deg) but on
+  // the horse it drives the thorax's length to its bound (issue 5 notes).
+  std::string subject = "template";
+  // on: the per-frame solve, then the sliding-window smoothing (ik/smoothing.h). Off by
+  // default: on the horse take the per-frame solve was the more accurate (smoothing.h).
+  bool smooth = false;
   bool IsValid(std::string* error) const;
 };
-// DIR/markers3d.csv -> DIR/motion.csv, motion.mot, joints3d.csv, ik_residuals.csv
+// DIR/markers3d.csv (and DIR/tracks2d.csv for --fit 2d) -> DIR/motion.csv, motion.mot,
+// joints3d.csv, ik_residuals.csv, and DIR/subject.json (the subject solved with).
 void RunSolve(const std::filesystem::path& dir, const SolveStageOptions& options);
+
+// The subject the motion was solved with: DIR/subject.json when `solve` wrote one, else
+// DIR/inputs/subject.json.
+std::filesystem::path SolvedSubjectPath(const std::filesystem::path& dir);
 
 // DIR/motion.csv -> DIR/clip.glb (or .gltf, .bvh)
 void RunExport(const std::filesystem::path& dir, const std::string& format);
@@ -53,6 +87,9 @@ struct ProcessOptions {
   std::filesystem::path out = "out";
   int jobs = 1;
   bool quiet = false;
+  // When not empty, each take's motion is retargeted onto this character (`retarget`).
+  std::filesystem::path target;
+  std::filesystem::path map;
 };
 // Every stage for each take; DIR/summary.csv and DIR/summary.html. Returns the number of
 // takes that failed. `inputs` are take folders or folders holding take folders.

@@ -8,6 +8,7 @@
 
 #include "muybridge/capture/io.h"
 #include "pipeline.h"
+#include "retarget_stage.h"
 
 namespace muybridge::app {
 namespace fs = std::filesystem;
@@ -28,6 +29,21 @@ std::string CsvCell(const json& v) {
   for (char& c : s)
     if (c == ',' || c == '\n') c = ';';
   return s;
+}
+// Text for an HTML cell or attribute: the characters HTML gives a meaning escaped.
+std::string HtmlEscape(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    switch (c) {
+      case '<': o += "&lt;"; break;
+      case '>': o += "&gt;"; break;
+      case '&': o += "&amp;"; break;
+      case '"': o += "&quot;"; break;
+      case '\'': o += "&#39;"; break;
+      default: o += c;
+    }
+  }
+  return o;
 }
 }  // namespace
 
@@ -89,6 +105,14 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
         stage = "export";
         say(tag + ": export");
         RunExport(dir, "glb");
+        if (!options.target.empty()) {
+          stage = "retarget";
+          say(tag + ": retarget");
+          RetargetStageOptions ro;
+          ro.target = options.target;
+          ro.map = options.map;
+          RunRetarget(dir, ro);
+        }
         stage = "report";
         say(tag + ": report");
         out.report = RunReport(dir, {});
@@ -114,17 +138,18 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
           "body{font:14px sans-serif;margin:2em}table{border-collapse:collapse}td,th{border:1px solid #ccc;"
           "padding:2px 8px}.failed{background:#fdd}</style></head><body><h1>muybridge summary</h1><table><tr>"
           "<th>take</th><th>status</th><th>reason</th>";
-  for (const auto& [k, v] : header) html << "<th>" << k << "</th>";
+  for (const auto& [k, v] : header) html << "<th>" << HtmlEscape(k) << "</th>";
   html << "</tr>";
   int failed = 0;
   for (const auto& o : outcomes) {
     if (!o.ok) ++failed;
     csv << CsvCell(o.name) << ',' << (o.ok ? "ok" : "failed") << ',' << CsvCell(o.reason);
-    html << "<tr class='" << (o.ok ? "ok" : "failed") << "'><td><a href='" << o.name << "/report.html'>" << o.name
-         << "</a></td><td>" << (o.ok ? "ok" : "failed") << "</td><td>" << CsvCell(o.reason) << "</td>";
+    html << "<tr class='" << (o.ok ? "ok" : "failed") << "'><td><a href='" << HtmlEscape(o.name)
+         << "/report.html'>" << HtmlEscape(o.name) << "</a></td><td>" << (o.ok ? "ok" : "failed")
+         << "</td><td>" << HtmlEscape(CsvCell(o.reason)) << "</td>";
     for (const auto& [k, v] : HeadlineFigures(o.ok ? o.report : json::object())) {
       csv << ',' << CsvCell(v);
-      html << "<td>" << CsvCell(v) << "</td>";
+      html << "<td>" << HtmlEscape(CsvCell(v)) << "</td>";
     }
     csv << '\n';
     html << "</tr>";

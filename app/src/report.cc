@@ -9,6 +9,7 @@
 #include "muybridge/capture/take.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/ik/motion.h"
+#include "muybridge/tracking/offsets.h"
 #include "muybridge/tracking/tracks.h"
 #include "pipeline.h"
 
@@ -46,7 +47,7 @@ std::map<ViewKey, TruthProjection> ReadTruthTracks(const fs::path& path) {
   return out;
 }
 
-json TrackingFigures(const fs::path& dir, const fs::path& truth) {
+json TrackingFigures(const fs::path& dir, const fs::path& truth, int shift) {
   json j = {{"detection_rate", nullptr}, {"tracked_fraction", nullptr}, {"corner_rmse_px", nullptr}};
   const auto obs = tracking::ReadTracks2dCsv(dir / "tracks2d.csv");
   j["detections"] = static_cast<long>(obs.size());
@@ -56,7 +57,7 @@ json TrackingFigures(const fs::path& dir, const fs::path& truth) {
   std::map<ViewKey, std::pair<bool, bool>> seen;  // detected, tracked
   Rms corner;
   for (const auto& o : obs) {
-    const ViewKey key{o.frame, o.camera, o.tag};
+    const ViewKey key{o.frame + shift, o.camera, o.tag};
     auto it = truth_views.find(key);
     if (it == truth_views.end() || !it->second.visible) continue;
     auto& s = seen[key];
@@ -88,7 +89,7 @@ json TrackingFigures(const fs::path& dir, const fs::path& truth) {
   return j;
 }
 
-json TriangulationFigures(const fs::path& dir, const fs::path& truth) {
+json TriangulationFigures(const fs::path& dir, const fs::path& truth, int shift) {
   json j = {{"reconstructed_fraction", nullptr}, {"marker_rmse_mm", nullptr}, {"reprojection_rms_px", nullptr}};
   const auto markers = tracking::ReadMarkers3dCsv(dir / "markers3d.csv");
   double sum = 0, n = 0;
@@ -96,6 +97,14 @@ json TriangulationFigures(const fs::path& dir, const fs::path& truth) {
     if (!m.filled) sum += m.reproj_px * m.reproj_px * m.ncams, n += m.ncams;
   if (n > 0) j["reprojection_rms_px"] = std::sqrt(sum / n);
   j["samples"] = static_cast<long>(markers.size());
+  long filled = 0;
+  for (const auto& m : markers) filled += m.filled ? 1 : 0;
+  j["filled_samples"] = filled;
+  const json rec = ReadStageRecord(dir, "triangulate");
+  if (rec.is_object()) {
+    j["long_gaps"] = rec.value("long_gaps", 0L);
+    j["single_view_rows"] = rec.value("single_view_rows", 0L);
+  }
   std::error_code ec;
   if (truth.empty() || !fs::exists(truth / "markers3d.csv", ec)) return j;
   const auto truth_markers = tracking::ReadMarkers3dCsv(truth / "markers3d.csv");
@@ -109,7 +118,7 @@ json TriangulationFigures(const fs::path& dir, const fs::path& truth) {
   long numer = 0;
   for (const auto& m : markers) {
     if (m.filled) continue;
-    auto it = tm.find({m.frame, m.tag, m.corner});
+    auto it = tm.find({m.frame + shift, m.tag, m.corner});
     if (it == tm.end()) continue;
     err.Add((m.x - it->second.first).norm());
     if (it->second.second >= 2) ++numer;
@@ -127,12 +136,14 @@ struct IkData {
   ik::Skeleton subject;
 };
 
-IkData IkFigures(const fs::path& dir, const fs::path& truth) {
+IkData IkFigures(const fs::path& dir, const fs::path& truth, int shift) {
   IkData d;
   json& j = d.figures;
   j = {{"solved_fraction", nullptr}, {"joint_angle_rmse_deg", nullptr}, {"joint_position_rmse_mm", nullptr},
        {"marker_residual_rms_mm", nullptr}, {"ms_per_frame", nullptr}, {"per_joint_deg", json::object()}};
-  d.subject = ik::ReadSubject(dir / "inputs" / "subject.json");
+  d.subject = ik::ReadSubject(SolvedSubjectPath(dir));
+  std::error_code ec0;
+  if (!fs::exists(dir / "ik_residuals.csv", ec0)) return d;  // not solved (yet): figures null
   const CsvTable res = ReadCsvFile(dir / "ik_residuals.csv");
   const int cs = res.Column("status", dir / "ik_residuals.csv"), cr = res.Column("rms_mm", dir / "ik_residuals.csv"),
             cf = res.Column("frame", dir / "ik_residuals.csv");
@@ -148,6 +159,11 @@ IkData IkFigures(const fs::path& dir, const fs::path& truth) {
   if (rec.is_object()) {
     j["ms_per_frame"] = rec.value("ms_per_frame", 0.0);
     j["solver"] = rec.value("solver", "");
+    j["fit"] = rec.value("fit", "markers");
+    j["smooth"] = rec.value("smooth", false);
+    // The subject calibration's wall clock, once per take (not in ms_per_frame, which is the
+    // pose solve's).
+    j["subject_calibration_s"] = rec.value("subject_s", 0.0);
   }
   d.solved = ik::ReadMotionCsv(dir / "motion.csv", d.subject);
 
@@ -178,11 +194,31 @@ IkData IkFigures(const fs::path& dir, const fs::path& truth) {
       fs::exists(truth / "subject.json", ec) ? truth / "subject.json" : dir / "inputs" / "subject.json";
   const ik::Skeleton truth_subject = ik::ReadSubject(truth_subject_path);
   if (truth_subject.DofNames() != d.subject.DofNames()) return d;  // another skeleton: no angle truth
+  // Segment lengths (joint offsets of at least 2 cm) solved with, and the template's, against
+  // the true subject's: the largest relative error, per cent.
+  {
+    const ik::Skeleton templ = ik::ReadSubject(dir / "inputs" / "subject.json");
+    double worst = 0, worst_template = 0;
+    json per = json::object();
+    for (size_t jn = 1; jn < truth_subject.joints.size(); ++jn) {
+      const double L = truth_subject.joints[jn].offset.norm();
+      if (L < 0.02 || jn >= d.subject.joints.size() || jn >= templ.joints.size()) continue;
+      const double e = 100 * std::abs(d.subject.joints[jn].offset.norm() - L) / L;
+      const double et = 100 * std::abs(templ.joints[jn].offset.norm() - L) / L;
+      per[truth_subject.joints[jn].name] = e;
+      worst = std::max(worst, e);
+      worst_template = std::max(worst_template, et);
+    }
+    j["segment_length_error_max_pct"] = worst;
+    j["template_segment_length_error_max_pct"] = worst_template;
+    j["per_segment_length_error_pct"] = per;
+    j["subject"] = rec.is_object() ? rec.value("subject", "template") : "template";
+  }
   d.truth = ik::ReadMotionCsv(truth / "motion.csv", truth_subject);
   Rms all;
   std::vector<Rms> per(d.subject.joints.size());
   for (size_t i = 0; i < d.solved.frames.size(); ++i) {
-    const int ti = d.truth.IndexOf(d.solved.frames[i]);
+    const int ti = d.truth.IndexOf(d.solved.frames[i] + shift);
     if (ti < 0) continue;
     for (size_t jn = 0; jn < d.subject.joints.size(); ++jn) {
       const auto& jt = d.subject.joints[jn];
@@ -201,7 +237,7 @@ IkData IkFigures(const fs::path& dir, const fs::path& truth) {
     const auto sj = ik::ReadJoints3dCsv(dir / "joints3d.csv");
     Rms pos;
     for (const auto& [frame, joints] : sj) {
-      auto it = tj.find(frame);
+      auto it = tj.find(frame + shift);
       if (it == tj.end()) continue;
       for (const auto& [name, x] : joints) {
         auto jt = it->second.find(name);
@@ -255,6 +291,53 @@ json CalibrationFigures(const fs::path& dir, const fs::path& truth) {
   return j;
 }
 
+// Truth frame minus result frame: the reference camera's offset in truth/offsets.json (0
+// without one or without a recorded reference).
+int TruthFrameShift(const fs::path& dir, const fs::path& truth) {
+  std::error_code ec;
+  if (truth.empty() || !fs::exists(truth / "offsets.json", ec)) return 0;
+  const json rec = ReadStageRecord(dir, "track");
+  if (!rec.is_object() || !rec.contains("sync") || !rec["sync"].is_object()) return 0;
+  const std::string reference = rec["sync"].value("reference", "");
+  const auto tru = tracking::ReadFrameOffsets(truth / "offsets.json");
+  const auto it = tru.find(reference);
+  return it == tru.end() ? 0 : it->second;
+}
+
+// The sync section: the frame offsets the track stage estimated (DIR/offsets.json, in the
+// reference camera's clock) and, with truth/offsets.json, how many match truth's offsets
+// taken relative to the same reference.
+json SyncFigures(const fs::path& dir, const fs::path& truth) {
+  std::error_code ec;
+  if (!fs::exists(dir / "offsets.json", ec)) return nullptr;
+  const auto est = tracking::ReadFrameOffsets(dir / "offsets.json");
+  const json rec = ReadStageRecord(dir, "track");
+  json j = {{"offsets", est}, {"reference", nullptr}, {"max_offset", nullptr},
+            {"unresolved", json::array()}, {"truth_offsets", nullptr}, {"exact", nullptr},
+            {"cameras", static_cast<int>(est.size())}};
+  std::string reference;
+  if (rec.is_object() && rec.contains("sync") && rec["sync"].is_object()) {
+    const json& s = rec["sync"];
+    reference = s.value("reference", "");
+    if (!reference.empty()) j["reference"] = reference;
+    j["max_offset"] = s.value("max_offset", 0);
+    j["unresolved"] = s.value("unresolved", json::array());
+  }
+  if (truth.empty() || !fs::exists(truth / "offsets.json", ec)) return j;
+  const auto tru = tracking::ReadFrameOffsets(truth / "offsets.json");
+  j["truth_offsets"] = tru;
+  int ref_truth = 0;
+  if (!reference.empty() && tru.count(reference)) ref_truth = tru.at(reference);
+  int exact = 0;
+  for (const auto& [cam, o] : est) {
+    const auto it = tru.find(cam);
+    const int expected = (it == tru.end() ? 0 : it->second) - ref_truth;
+    exact += o == expected ? 1 : 0;
+  }
+  j["exact"] = exact;
+  return j;
+}
+
 json Timing(const fs::path& dir) {
   auto get = [&](const char* stage, const char* key) {
     const json r = ReadStageRecord(dir, stage);
@@ -265,7 +348,9 @@ json Timing(const fs::path& dir) {
   t["detect"] = get("track", "detect_s");
   t["track_wall"] = get("track", "wall_s");
   t["triangulate"] = get("triangulate", "wall_s");
-  t["ik"] = get("solve", "wall_s");
+  // The solve stage: the subject's calibration (ik.subject) then the pose solve.
+  t["ik_subject"] = get("solve", "subject_s");
+  t["ik"] = get("solve", "wall_s") + t["ik_subject"].get<double>();
   t["export"] = get("export", "wall_s");
   t["total"] = t["track_wall"].get<double>() + t["triangulate"].get<double>() + t["ik"].get<double>() +
                t["export"].get<double>();
@@ -358,7 +443,7 @@ std::string Html(const json& report, const IkData& ik) {
   o << "<h1>muybridge report — " << Esc(report["take"].get<std::string>()) << "</h1>";
   o << "<p>" << report["frames"] << " frames, " << report["cameras"] << " cameras, " << Fig(report["fps"]) << " fps. "
     << "Figures that need truth are — where there is none. Definitions: DESIGN.md §6 and docs/REPORT.md.</p>";
-  for (const char* section : {"tracking", "triangulation", "ik", "calibration", "retarget", "timing_s"}) {
+  for (const char* section : {"tracking", "triangulation", "ik", "calibration", "sync", "retarget", "timing_s"}) {
     o << "<h2>" << section << "</h2>";
     const json& s = report[section];
     if (!s.is_object()) {
@@ -417,12 +502,27 @@ json RunReport(const fs::path& dir, const fs::path& truth_arg) {
   r["cameras"] = static_cast<int>(take.cameras.size());
   r["fps"] = take.fps;
   r["truth"] = truth.empty() ? json(nullptr) : json(fs::absolute(truth).lexically_normal().string());
-  r["tracking"] = TrackingFigures(dir, truth);
-  r["triangulation"] = TriangulationFigures(dir, truth);
-  const IkData ik = IkFigures(dir, truth);
+  // Results are in the reference camera's clock; with truth's offsets known, truth frame =
+  // result frame + the reference camera's true offset.
+  const int shift = TruthFrameShift(dir, truth);
+  r["tracking"] = TrackingFigures(dir, truth, shift);
+  r["triangulation"] = TriangulationFigures(dir, truth, shift);
+  const IkData ik = IkFigures(dir, truth, shift);
   r["ik"] = ik.figures;
   r["calibration"] = CalibrationFigures(dir, truth);  // null unless calibrated from video
-  r["retarget"] = nullptr;     // no target given
+  r["sync"] = SyncFigures(dir, truth);
+  // The last retarget's figures (DIR/stages/retarget.json), null when no target was given.
+  {
+    const json rt = ReadStageRecord(dir, "retarget");
+    if (rt.is_object()) {
+      r["retarget"] = {{"target", rt.value("target", std::string())},
+                       {"foot_skate_mm", rt.contains("foot_skate_mm") ? rt["foot_skate_mm"] : json(nullptr)},
+                       {"joint_limit_violations",
+                        rt.contains("joint_limit_violations") ? rt["joint_limit_violations"] : json(nullptr)}};
+    } else {
+      r["retarget"] = nullptr;
+    }
+  }
   r["timing_s"] = Timing(dir);
   WriteFileAtomic(dir / "report.json", r.dump(2) + "\n");
   WriteFileAtomic(dir / "report.html", Html(r, ik));

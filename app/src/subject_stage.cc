@@ -1,0 +1,122 @@
+#include "subject_stage.h"
+
+#include <cmath>
+#include <map>
+
+#include "muybridge/capture/io.h"
+#include "muybridge/ik/kinematics.h"
+#include "muybridge/tracking/tracks.h"
+
+namespace muybridge::app {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+std::vector<ik::FrameObservations> ReadMarkerFrames(const fs::path& markers3d_csv,
+                                                    const ik::Skeleton& subject, int frames) {
+  std::vector<ik::FrameObservations> per_frame(static_cast<size_t>(std::max(frames, 0)));
+  for (int f = 0; f < frames; ++f) per_frame[f].frame = f;
+  for (const auto& m : tracking::ReadMarkers3dCsv(markers3d_csv)) {
+    if (m.frame < 0 || m.frame >= frames) continue;
+    const int mi = subject.FindMarker(m.tag);
+    if (mi < 0 || m.corner < 0 || m.corner > 3) continue;
+    per_frame[m.frame].markers.push_back({mi, m.corner, m.x, m.filled ? 0.5 : 1.0});
+  }
+  return per_frame;
+}
+
+std::vector<ik::FrameObservations2d> ReadCornerFrames(const fs::path& tracks2d_csv,
+                                                      const ik::Skeleton& subject, const Rig& rig,
+                                                      int frames) {
+  std::vector<ik::FrameObservations2d> per_frame(static_cast<size_t>(std::max(frames, 0)));
+  for (int f = 0; f < frames; ++f) per_frame[f].frame = f;
+  for (const auto& o : tracking::ReadTracks2dCsv(tracks2d_csv)) {
+    if (o.frame < 0 || o.frame >= frames || o.corner < 0 || o.corner > 3) continue;
+    const int mi = subject.FindMarker(o.tag);
+    const int ci = rig.Find(o.camera);
+    if (mi < 0 || ci < 0) continue;
+    per_frame[o.frame].corners.push_back(
+        {ci, mi, o.corner, Eigen::Vector2d(o.u, o.v), o.source == "tracked" ? 0.5 : 1.0});
+  }
+  return per_frame;
+}
+
+std::vector<ik::FrameResult> SolveFit2d(const ik::Skeleton& subject, const Rig& rig,
+                                        const std::vector<ik::FrameObservations2d>& corners,
+                                        const std::vector<ik::FrameObservations>& markers,
+                                        ik::IkSummary* summary) {
+  ik::Fit2dOptions o;
+  auto solver = ik::MakeReprojectionSolver(subject, rig, o);
+  auto results = ik::SolveSequence2d(subject, *solver, corners, &markers, summary);
+  for (size_t i = 0; i < results.size(); ++i) {
+    ik::FrameResult& r = results[i];
+    double sum = 0, mx = 0;
+    int n = 0;
+    const auto frames = ik::ComputeWorldFrames(subject, r.pose);
+    for (const auto& m : markers[i].markers) {
+      const ik::Marker& mk = subject.markers[m.marker];
+      const double e = (frames[mk.segment] * mk.CornerInSegment(m.corner) - m.x_in_world).norm();
+      sum += e * e;
+      mx = std::max(mx, e);
+      ++n;
+    }
+    r.rms_m = n ? std::sqrt(sum / n) : 0.0;
+    r.max_m = mx;
+  }
+  return results;
+}
+
+ik::Skeleton EstimateSubject(const ik::Skeleton& templ,
+                             const std::vector<ik::FrameObservations>& markers,
+                             ik::SubjectCalibrationSummary* summary) {
+  ik::IkOptions io;
+  // The template may be off by several per cent (centimetres on a long limb), so this first
+  // pass, which only provides warm starts, keeps poses that the final solve would flag.
+  io.flag_rms_m = 0.15;
+  auto solver = ik::MakeCeresSolver(templ, io);
+  const auto first = ik::SolveSequence(templ, *solver, markers, nullptr);
+  std::vector<Eigen::VectorXd> poses;
+  for (const auto& r : first) poses.push_back(r.flagged ? Eigen::VectorXd() : r.pose);
+  return ik::CalibrateSubject(templ, markers, poses, ik::SubjectCalibrationOptions{}, summary);
+}
+
+json SubjectCalibrationReport(const ik::Skeleton& templ, const ik::Skeleton& found,
+                              const ik::SubjectCalibrationSummary& summary,
+                              const ik::Skeleton* truth) {
+  const bool same = truth && truth->joints.size() == templ.joints.size() &&
+                    truth->markers.size() == templ.markers.size();
+  json j = {{"frames_used", summary.frames_used.size()},
+            {"iterations", summary.iterations},
+            {"cost_before", summary.initial_cost},
+            {"cost_after", summary.final_cost},
+            {"joints", json::object()}};
+  double worst = 0, worst_template = 0;
+  for (size_t ji = 0; ji < templ.joints.size(); ++ji) {
+    if (ji < summary.length_estimated.size() && !summary.length_estimated[ji]) continue;
+    const double lt = templ.joints[ji].offset.norm(), lf = found.joints[ji].offset.norm();
+    json e = {{"scale", summary.length_scale[ji]}, {"template_m", lt}, {"found_m", lf}};
+    if (same && truth->joints[ji].name == templ.joints[ji].name) {
+      const double ltr = truth->joints[ji].offset.norm();
+      e["truth_m"] = ltr;
+      e["error_pct"] = 100 * (lf - ltr) / ltr;
+      e["template_error_pct"] = 100 * (lt - ltr) / ltr;
+      worst = std::max(worst, std::abs(100 * (lf - ltr) / ltr));
+      worst_template = std::max(worst_template, std::abs(100 * (lt - ltr) / ltr));
+    }
+    j["joints"][templ.joints[ji].name] = e;
+  }
+  if (same) {
+    j["max_length_error_pct"] = worst;
+    j["template_max_length_error_pct"] = worst_template;
+    double sf = 0, st = 0;
+    for (size_t m = 0; m < templ.markers.size(); ++m) {
+      sf += (found.markers[m].position - truth->markers[m].position).squaredNorm();
+      st += (templ.markers[m].position - truth->markers[m].position).squaredNorm();
+    }
+    const double n = std::max<size_t>(templ.markers.size(), 1);
+    j["marker_rmse_mm"] = 1000 * std::sqrt(sf / n);
+    j["template_marker_rmse_mm"] = 1000 * std::sqrt(st / n);
+  }
+  return j;
+}
+
+}  // namespace muybridge::app

@@ -1,0 +1,51 @@
+// Glue for `solve --fit 2d` and `solve --calibrate-subject` (issue 5), called by RunSolve and
+// by the fit2d_compare driver: observations read from a results folder, the fit to 2D tag
+// corners, and the subject calibration with its report against truth/subject.json.
+#pragma once
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <vector>
+
+#include "muybridge/capture/camera.h"
+#include "muybridge/ik/fit2d.h"
+#include "muybridge/ik/skeleton.h"
+#include "muybridge/ik/solver.h"
+#include "muybridge/ik/subject_calibration.h"
+
+namespace muybridge::app {
+
+// markers3d.csv as per-frame IK observations (frames 0..frames-1; gap-filled weight 0.5), as
+// RunSolve builds them.
+std::vector<ik::FrameObservations> ReadMarkerFrames(const std::filesystem::path& markers3d_csv,
+                                                    const ik::Skeleton& subject, int frames);
+// tracks2d.csv (reference clock) as per-frame 2D corner observations: corners 0-3 of the
+// subject's tags in the rig's cameras; "tracked" rows weight 0.5, centres left out.
+std::vector<ik::FrameObservations2d> ReadCornerFrames(const std::filesystem::path& tracks2d_csv,
+                                                      const ik::Skeleton& subject, const Rig& rig,
+                                                      int frames);
+
+// The fit to 2D over the take, started (and restarted after flagged frames) from the
+// triangulated markers. FrameResult::rms_m/max_m are replaced by the solved pose's 3D
+// residuals against the triangulated markers (metres, as ik_residuals.csv wants them) where
+// the frame has any; the reprojection figures are in FrameResult::cost's units (px²).
+std::vector<ik::FrameResult> SolveFit2d(const ik::Skeleton& subject, const Rig& rig,
+                                        const std::vector<ik::FrameObservations2d>& corners,
+                                        const std::vector<ik::FrameObservations>& markers,
+                                        ik::IkSummary* summary);
+
+// The subject estimated from the take: a per-frame marker solve with `templ` (Ceres, default
+// options) gives the warm starts, then ik::CalibrateSubject with default options.
+ik::Skeleton EstimateSubject(const ik::Skeleton& templ,
+                             const std::vector<ik::FrameObservations>& markers,
+                             ik::SubjectCalibrationSummary* summary);
+
+// {"frames_used", "iterations", "cost_before", "cost_after", "joints": {name: {"scale",
+// "template_m", "found_m", "truth_m", "error_pct"}}, "max_length_error_pct",
+// "marker_rmse_mm" (found vs truth marker positions), "template_marker_rmse_mm"}; the truth
+// keys only when `truth` is given and has the same joints and tags.
+nlohmann::json SubjectCalibrationReport(const ik::Skeleton& templ, const ik::Skeleton& found,
+                                        const ik::SubjectCalibrationSummary& summary,
+                                        const ik::Skeleton* truth);
+
+}  // namespace muybridge::app
