@@ -353,6 +353,14 @@ Scene MakeHorseGallopScene(bool travel) {
   std::vector<Eigen::VectorXd> poses;
   const double span = travel ? 1.0 : kPeriod;
   for (int i = 0; i <= 60; ++i) poses.push_back(horse->Pose(span * i / 60.0));
+  // Travelling, the volume is the body's, not its path's (the line rig lays its track along
+  // the path and keeps volume_radius as the subject's size): frame the poses with the root
+  // held at its first horizontal position.
+  if (travel)
+    for (auto& q : poses) {
+      q[0] = poses.front()[0];
+      q[2] = poses.front()[2];
+    }
   Eigen::Vector3d lo, hi;
   BodyExtent(scene.subject, poses, &lo, &hi);
   scene.volume_center = 0.5 * (lo + hi);

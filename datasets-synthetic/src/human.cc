@@ -538,7 +538,15 @@ class Human {
 
 // The smallest volume radius that keeps every body corner of the poses in the images of
 // an 8-camera ring (16:9 and 4:3), as horse.cc frames the horse.
-void FrameVolume(const std::vector<Eigen::VectorXd>& poses, Scene* scene) {
+// Travelling, the volume is the body's, not its path's (the line rig lays its track along the
+// path and keeps volume_radius as the subject's size): the poses are framed with the root held
+// at its first horizontal position.
+void FrameVolume(std::vector<Eigen::VectorXd> poses, bool travel, Scene* scene) {
+  if (travel)
+    for (auto& q : poses) {
+      q[0] = poses.front()[0];
+      q[2] = poses.front()[2];
+    }
   Eigen::Vector3d lo, hi;
   BodyExtent(scene->subject, poses, &lo, &hi);
   scene->volume_center = 0.5 * (lo + hi);
@@ -593,7 +601,7 @@ Scene MakeHumanScene(HumanGait gait, bool travel) {
   std::vector<Eigen::VectorXd> poses;
   const double span = travel ? 1.0 : T;
   for (int i = 0; i <= 60; ++i) poses.push_back(human->Pose(span * i / 60.0));
-  FrameVolume(poses, &scene);
+  FrameVolume(poses, travel, &scene);
   return scene;
 }
 
@@ -721,7 +729,7 @@ Scene MakeHumanBvhScene(const std::string& name, const std::filesystem::path& bv
   std::vector<Eigen::VectorXd> poses;
   const double span = travel ? std::min(1.0, duration) : duration;
   for (int i = 0; i <= 120; ++i) poses.push_back(scene.pose_at(span * i / 120.0));
-  FrameVolume(poses, &scene);
+  FrameVolume(poses, travel, &scene);
   return scene;
 }
 
