@@ -28,6 +28,7 @@ bool SubjectCalibrationOptions::IsValid(std::string* error) const {
     return fail("marker_position_prior_weight must be >= 0");
   if (!(marker_rotation_prior_weight >= 0))
     return fail("marker_rotation_prior_weight must be >= 0");
+  if (!(min_length_m >= 0)) return fail("min_length_m must be >= 0");
   if (!(min_scale > 0 && min_scale < 1 && max_scale > 1))
     return fail("need 0 < min_scale < 1 < max_scale");
   if (max_iterations < 1) return fail("max_iterations must be >= 1");
@@ -199,11 +200,13 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
     const Eigen::Quaterniond q = s.markers[m].rotation.normalized();
     rotations[m] = rotations0[m] = {q.x(), q.y(), q.z(), q.w()};
   }
-  // A joint's length is estimated when its offset is not zero and a tag sits on or below it.
+  // A joint's length is estimated when its offset is at least min_length_m and a tag sits on
+  // or below it.
   std::vector<char> estimated(s.joints.size(), 0);
   for (const auto& m : s.markers)
     for (int ji : s.Chain(m.segment))
-      if (s.joints[ji].parent >= 0 && s.joints[ji].offset.norm() > 1e-9) estimated[ji] = 1;
+      if (s.joints[ji].parent >= 0 && s.joints[ji].offset.norm() >= std::max(1e-9, options.min_length_m))
+        estimated[ji] = 1;
 
   ceres::Problem::Options po;
   po.manifold_ownership = ceres::TAKE_OWNERSHIP;

@@ -41,6 +41,10 @@ struct SubjectCalibrationOptions {
   double marker_rotation_prior_weight = 0.01;
   bool estimate_marker_rotation = true;
   double min_scale = 0.6, max_scale = 1.6;  // bounds of every length scale
+  // Offsets shorter than this (metres) keep the template's length: a short offset, such as
+  // the horse's 5 cm from trunk to thorax, trades against its segment's tag placement (with a
+  // 10 %-off template it ran to max_scale, 47 % off the truth).
+  double min_length_m = 0.1;
   int max_iterations = 100;
   int num_threads = 1;
   bool IsValid(std::string* error) const;
