@@ -62,7 +62,7 @@ struct SolveStageOptions {
   // (ik/subject_calibration.h), write it to DIR/subject.json, then solve with it fixed;
   // template: solve with DIR/inputs/subject.json as it is. The default is template for now:
   // calibration recovers the leg's lengths (a template 10 % off: 2.86 -> 0.83 deg) but on
-  // the horse it drives the thorax's length to its bound (issue 5 notes).
+  // the horse it still leaves 1.74 deg (issue 5 notes).
   std::string subject = "template";
   // on: the per-frame solve, then the sliding-window smoothing (ik/smoothing.h). Off by
   // default: on the horse take the per-frame solve was the more accurate (smoothing.h).
