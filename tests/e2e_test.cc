@@ -280,7 +280,8 @@ TEST_F(EndToEnd, TemporalTrackingIsTheDefault) {
 // frame i - 1; its first frame repeated). The track stage finds both offsets exactly and
 // numbers tracks2d.csv in the reference (cam00's) clock. Needs ffmpeg to re-cut the videos.
 TEST_F(EndToEnd, FrameOffsetsFoundExactly) {
-  if (std::system("ffmpeg -version >/dev/null 2>&1") != 0) GTEST_SKIP() << "no ffmpeg";
+  // scripts/install-deps.sh installs ffmpeg, so a missing one is a failure, not a skip.
+  ASSERT_EQ(std::system("ffmpeg -version >/dev/null 2>&1"), 0) << "ffmpeg not found (scripts/install-deps.sh)";
   const fs::path t = CopyTake("offsets");
   auto to_png = [&](const std::string& cam, int start) {
     const fs::path seq = t / "video" / cam;
