@@ -108,16 +108,12 @@ struct ReprojectionSolver::Impl {
   const Skeleton& s;
   const Rig& rig;
   Fit2dOptions opt;
-  std::vector<int> block_offset;  // per joint, into params
-  int size = 3;
+  const internal::BlockLayout layout;  // per joint, into params
   std::vector<std::vector<ChainLink>> chains;  // per marker
   std::vector<std::vector<int>> chain_joints;  // per marker
 
-  Impl(const Skeleton& sk, const Rig& r, const Fit2dOptions& o) : s(sk), rig(r), opt(o) {
-    for (const auto& j : s.joints) {
-      block_offset.push_back(size);
-      size += internal::ParameterBlockSize(j.type);
-    }
+  Impl(const Skeleton& sk, const Rig& r, const Fit2dOptions& o)
+      : s(sk), rig(r), opt(o), layout(sk) {
     for (const auto& m : s.markers) {
       chains.push_back(internal::MakeChain(s, m.segment));
       chain_joints.push_back(s.Chain(m.segment));
@@ -125,38 +121,10 @@ struct ReprojectionSolver::Impl {
   }
 
   void Load(const Eigen::VectorXd& pose, double* b) const {
-    for (int i = 0; i < 3; ++i) b[i] = pose[i];
-    for (size_t ji = 0; ji < s.joints.size(); ++ji) {
-      const Joint& j = s.joints[ji];
-      const double* dofs = pose.data() + s.dof_offset(static_cast<int>(ji));
-      double* x = b + block_offset[ji];
-      if (internal::IsQuaternionJoint(j.type)) {
-        Eigen::Map<Eigen::Quaterniond> q(x);
-        q = Eigen::Quaterniond(JointMotion<double>(j, dofs)).normalized();
-      } else {
-        for (int k = 0; k < RotationDofs(j.type); ++k)
-          x[k] = std::clamp(dofs[k], j.limits[k].lower, j.limits[k].upper);
-      }
-    }
+    internal::PoseToBlocks(s, layout, pose, b);
   }
-
   Eigen::VectorXd Store(const double* b, const Eigen::VectorXd& hint) const {
-    Eigen::VectorXd pose(s.num_dofs());
-    for (int i = 0; i < 3; ++i) pose[i] = b[i];
-    for (size_t ji = 0; ji < s.joints.size(); ++ji) {
-      const Joint& j = s.joints[ji];
-      const int o = s.dof_offset(static_cast<int>(ji));
-      const double* x = b + block_offset[ji];
-      if (internal::IsQuaternionJoint(j.type)) {
-        const Eigen::Matrix3d M =
-            Eigen::Map<const Eigen::Quaterniond>(x).normalized().toRotationMatrix();
-        pose.segment<3>(o) = internal::EulerDofsWithinLimits(j, M, hint.data() + o);
-      } else {
-        for (int k = 0; k < RotationDofs(j.type); ++k)
-          pose[o + k] = std::clamp(x[k], j.limits[k].lower, j.limits[k].upper);
-      }
-    }
-    return pose;
+    return internal::BlocksToPose(s, layout, b, hint);
   }
 };
 
@@ -215,7 +183,7 @@ FrameResult ReprojectionSolver::Solve(const FrameObservations2d& obs,
   }
   const bool has_prev = previous.size() == n;
   const Eigen::VectorXd& hint = has_prev ? previous : initial;
-  std::vector<double> params(m.size), prev(m.size);
+  std::vector<double> params(m.layout.size), prev(m.layout.size);
   m.Load(initial, params.data());
   m.Load(hint, prev.data());
   std::vector<double> hints(3 * s.joints.size(), 0.0);
@@ -242,7 +210,7 @@ FrameResult ReprojectionSolver::Solve(const FrameObservations2d& obs,
     std::vector<double*> blocks{params.data()};
     cost->AddParameterBlock(3);
     for (int ji : m.chain_joints[mi]) {
-      blocks.push_back(params.data() + m.block_offset[ji]);
+      blocks.push_back(params.data() + m.layout.offset[ji]);
       cost->AddParameterBlock(internal::ParameterBlockSize(s.joints[ji].type));
     }
     cost->SetNumResiduals(static_cast<int>(2 * cs.size()));
@@ -260,8 +228,8 @@ FrameResult ReprojectionSolver::Solve(const FrameObservations2d& obs,
                              nullptr, root_t);
   for (size_t ji = 0; ji < s.joints.size(); ++ji) {
     const Joint& j = s.joints[ji];
-    double* b = params.data() + m.block_offset[ji];
-    const double* pb = prev.data() + m.block_offset[ji];
+    double* b = params.data() + m.layout.offset[ji];
+    const double* pb = prev.data() + m.layout.offset[ji];
     const int bs = internal::ParameterBlockSize(j.type);
     const bool used = problem.HasParameterBlock(b);
     if (!used && !has_prev) continue;  // no tag on or below it, no previous pose: leave it

@@ -385,7 +385,7 @@ class CeresPoseSolver : public PoseSolver {
   const Skeleton& s_;
   IkOptions opt_;
   bool autodiff_;
-  std::vector<int> block_offset_;      // per joint, into params_ / prev_
+  const internal::BlockLayout layout_;  // per joint, into params_ / prev_
   std::vector<double> params_, prev_;  // [root t (3), each joint's block]
   std::vector<double> hints_;          // 3 per joint: previous Euler DOFs
   std::vector<Eigen::Vector3d> bone_axis_;  // per joint (swing-twist limits)
@@ -407,24 +407,19 @@ class CeresPoseSolver : public PoseSolver {
 };
 
 CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool autodiff)
-    : s_(s), opt_(o), autodiff_(autodiff) {
+    : s_(s), opt_(o), autodiff_(autodiff), layout_(s) {
   std::string err;
   if (!o.IsValid(&err)) throw Error("ik solver: " + err);
   s.Validate("ik solver skeleton '" + s.name + "'");
-  int size = 3;
-  for (const auto& j : s.joints) {
-    block_offset_.push_back(size);
-    size += ParameterBlockSize(j.type);
-  }
-  params_.assign(size, 0.0);  // never resized: Ceres holds pointers into it
-  prev_.assign(size, 0.0);
+  params_.assign(layout_.size, 0.0);  // never resized: Ceres holds pointers into it
+  prev_.assign(layout_.size, 0.0);
   hints_.assign(3 * s.joints.size(), 0.0);
   for (size_t ji = 0; ji < s.joints.size(); ++ji)
     bone_axis_.push_back(BoneAxis(s, static_cast<int>(ji)));
   saddle_subset_.assign(s.joints.size(), {nullptr, nullptr});
   for (size_t ji = 0; ji < s.joints.size(); ++ji)
     if (IsQuaternionJoint(s.joints[ji].type))
-      params_[block_offset_[ji] + 3] = prev_[block_offset_[ji] + 3] = 1;
+      params_[layout_.offset[ji] + 3] = prev_[layout_.offset[ji] + 3] = 1;
 
   ceres::Problem::Options po;
   po.enable_fast_removal = true;
@@ -438,8 +433,8 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
         nullptr, params_.data());
   for (size_t ji = 0; ji < s.joints.size(); ++ji) {
     const Joint& j = s.joints[ji];
-    double* b = params_.data() + block_offset_[ji];
-    const double* pb = prev_.data() + block_offset_[ji];
+    double* b = params_.data() + layout_.offset[ji];
+    const double* pb = prev_.data() + layout_.offset[ji];
     const int bs = ParameterBlockSize(j.type);
     if (IsQuaternionJoint(j.type)) {
       manifolds_.push_back(std::make_unique<ceres::EigenQuaternionManifold>());
@@ -478,7 +473,7 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
   }
   for (const auto& m : s.markers) {
     std::vector<double*> blocks{params_.data()};
-    for (int ji : s.Chain(m.segment)) blocks.push_back(params_.data() + block_offset_[ji]);
+    for (int ji : s.Chain(m.segment)) blocks.push_back(params_.data() + layout_.offset[ji]);
     marker_blocks_.push_back(blocks);
     marker_chain_.push_back(MakeChain(s, m.segment));
   }
@@ -489,7 +484,7 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
   // sparse normal equations (Eigen's simplicial LDLT) were 4× faster per frame than
   // DENSE_NORMAL_CHOLESKY (1.4 against 5.4 ms of CPU) and 1.7× faster than DENSE_QR; for the
   // 4-joint leg dense is faster, so small problems stay dense.
-  const bool sparse = size > 40;
+  const bool sparse = layout_.size > 40;
   solver_options_.linear_solver_type =
       sparse ? ceres::SPARSE_NORMAL_CHOLESKY : ceres::DENSE_NORMAL_CHOLESKY;
   solver_options_.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
@@ -515,19 +510,7 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
 }
 
 void CeresPoseSolver::LoadPose(const Eigen::VectorXd& pose, double* blocks) const {
-  for (int i = 0; i < 3; ++i) blocks[i] = pose[i];
-  for (size_t ji = 0; ji < s_.joints.size(); ++ji) {
-    const Joint& j = s_.joints[ji];
-    const double* dofs = pose.data() + s_.dof_offset(static_cast<int>(ji));
-    double* b = blocks + block_offset_[ji];
-    if (IsQuaternionJoint(j.type)) {
-      Eigen::Map<Eigen::Quaterniond> q(b);
-      q = Eigen::Quaterniond(JointMotion<double>(j, dofs)).normalized();
-    } else {
-      for (int k = 0; k < RotationDofs(j.type); ++k)
-        b[k] = std::clamp(dofs[k], j.limits[k].lower, j.limits[k].upper);
-    }
-  }
+  internal::PoseToBlocks(s_, layout_, pose, blocks);
 }
 
 Eigen::VectorXd CeresPoseSolver::StorePose(const Eigen::VectorXd& hint) const {
@@ -536,7 +519,7 @@ Eigen::VectorXd CeresPoseSolver::StorePose(const Eigen::VectorXd& hint) const {
   for (size_t ji = 0; ji < s_.joints.size(); ++ji) {
     const Joint& j = s_.joints[ji];
     const int o = s_.dof_offset(static_cast<int>(ji));
-    const double* b = params_.data() + block_offset_[ji];
+    const double* b = params_.data() + layout_.offset[ji];
     if (IsQuaternionJoint(j.type)) {
       const Eigen::Matrix3d M =
           Eigen::Map<const Eigen::Quaterniond>(b).normalized().toRotationMatrix();

@@ -102,25 +102,6 @@ struct PositionPrior {
   }
 };
 
-int BlockSize(JointType t) { return internal::ParameterBlockSize(t); }
-
-void LoadPose(const Skeleton& s, const std::vector<int>& block_offset, const Eigen::VectorXd& pose,
-              double* b) {
-  for (int i = 0; i < 3; ++i) b[i] = pose[i];
-  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
-    const Joint& j = s.joints[ji];
-    const double* dofs = pose.data() + s.dof_offset(static_cast<int>(ji));
-    double* x = b + block_offset[ji];
-    if (internal::IsQuaternionJoint(j.type)) {
-      Eigen::Map<Eigen::Quaterniond> q(x);
-      q = Eigen::Quaterniond(JointMotion<double>(j, dofs)).normalized();
-    } else {
-      for (int k = 0; k < RotationDofs(j.type); ++k)
-        x[k] = std::clamp(dofs[k], j.limits[k].lower, j.limits[k].upper);
-    }
-  }
-}
-
 int DistinctUsableMarkers(const Skeleton& s, const FrameObservations& f) {
   std::set<int> m;
   for (const auto& o : f.markers)
@@ -185,13 +166,9 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
                 std::to_string(options.min_markers) + " tags");
 
   // Parameters. Ceres keeps pointers: every vector below is sized once.
-  std::vector<int> block_offset;
-  int pose_size = 3;
-  for (const auto& j : s.joints) {
-    block_offset.push_back(pose_size);
-    pose_size += BlockSize(j.type);
-  }
-  std::vector<std::vector<double>> poses(chosen.size(), std::vector<double>(pose_size, 0.0));
+  const internal::BlockLayout layout(s);
+  const std::vector<int>& block_offset = layout.offset;
+  std::vector<std::vector<double>> poses(chosen.size(), std::vector<double>(layout.size, 0.0));
   std::vector<double> scales(s.joints.size(), 1.0);
   std::vector<std::array<double, 3>> positions(s.markers.size());
   std::vector<std::array<double, 4>> rotations(s.markers.size()), rotations0(s.markers.size());
@@ -216,7 +193,7 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
   std::vector<char> marker_seen(s.markers.size(), 0);
   for (size_t fi = 0; fi < chosen.size(); ++fi) {
     const FrameObservations& f = frames[chosen[fi]];
-    LoadPose(s, block_offset, initial_poses[chosen[fi]], poses[fi].data());
+    internal::PoseToBlocks(s, layout, initial_poses[chosen[fi]], poses[fi].data());
     std::vector<std::vector<const MarkerObservation*>> by_marker(s.markers.size());
     for (const auto& o : f.markers)
       if (internal::Usable(s, o)) by_marker[o.marker].push_back(&o);
@@ -237,7 +214,7 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
       cost->AddParameterBlock(3);
       for (int ji : chain) {
         blocks.push_back(poses[fi].data() + block_offset[ji]);
-        cost->AddParameterBlock(BlockSize(s.joints[ji].type));
+        cost->AddParameterBlock(internal::ParameterBlockSize(s.joints[ji].type));
       }
       for (size_t k = 1; k < chain.size(); ++k) {
         blocks.push_back(&scales[chain[k]]);

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "export_common.h"
+#include "gltf_animation.h"
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/retarget/export.h"
@@ -281,28 +282,16 @@ void WriteGltfClip(const fs::path& path, const ik::Skeleton& s, const ik::Motion
   tinygltf::Animation animation;
   animation.name = "take";
   auto add_channel = [&](int node, const char* target_path, int output) {
-    tinygltf::AnimationSampler sampler;
-    sampler.input = input;
-    sampler.output = output;
-    sampler.interpolation = "LINEAR";
-    animation.samplers.push_back(sampler);
-    tinygltf::AnimationChannel channel;
-    channel.sampler = static_cast<int>(animation.samplers.size()) - 1;
-    channel.target_node = node;
-    channel.target_path = target_path;
-    animation.channels.push_back(channel);
+    internal::AddLinearChannel(&animation, input, node, target_path, output);
   };
+
   for (int j = 0; j < num_joints; ++j) {
     std::vector<float> rotations;
     rotations.reserve(4 * num_keys);
     Eigen::Quaterniond previous = Eigen::Quaterniond::Identity();
-    for (size_t i = 0; i < num_keys; ++i) {
-      Eigen::Quaterniond q(internal::LocalRotation(s, j, m.poses[i]));
-      q.normalize();
-      if (i > 0 && q.dot(previous) < 0) q.coeffs() = -q.coeffs();  // sign continuity
-      previous = q;
-      for (double c : QuaternionXyzw(q)) rotations.push_back(static_cast<float>(c));
-    }
+    for (size_t i = 0; i < num_keys; ++i)
+      internal::AppendContinuousQuaternion(Eigen::Quaterniond(internal::LocalRotation(s, j, m.poses[i])),
+                                           i == 0, &previous, &rotations);
     add_channel(j, "rotation",
                 buffer.Add(rotations, TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, 4, 0,
                            false, s.joints[j].name + ".rotation"));

@@ -18,6 +18,8 @@
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/retarget/bvh.h"
+#include "export_common.h"
+#include "gltf_animation.h"
 
 namespace muybridge::retarget {
 namespace {
@@ -277,32 +279,18 @@ void WriteGltfTarget(const fs::path& path, const Target& target, const ik::Motio
   animation.name = animation_name;
   const int input = AddFloatAccessor(&model, times, TINYGLTF_TYPE_SCALAR, 1);
   auto add_channel = [&](int node, const char* what, int output) {
-    tinygltf::AnimationSampler sampler;
-    sampler.input = input;
-    sampler.output = output;
-    sampler.interpolation = "LINEAR";
-    animation.samplers.push_back(sampler);
-    tinygltf::AnimationChannel channel;
-    channel.sampler = static_cast<int>(animation.samplers.size()) - 1;
-    channel.target_node = node;
-    channel.target_path = what;
-    animation.channels.push_back(channel);
+    internal::AddLinearChannel(&animation, input, node, what, output);
   };
+
   const Eigen::Quaterniond parent_inverse = target.parent_rotation.normalized().inverse();
   for (size_t j = 0; j < s.joints.size(); ++j) {
-    const ik::Joint& joint = s.joints[j];
     std::vector<float> rotations;
     rotations.reserve(4 * n);
     Eigen::Quaterniond previous = Eigen::Quaterniond::Identity();
     for (size_t i = 0; i < n; ++i) {
-      Eigen::Quaterniond q(joint.rest_rotation.normalized().toRotationMatrix() *
-                           ik::JointMotion<double>(
-                               joint, motion.poses[i].data() + s.dof_offset(static_cast<int>(j))));
+      Eigen::Quaterniond q(internal::LocalRotation(s, static_cast<int>(j), motion.poses[i]));
       if (j == 0) q = parent_inverse * q;
-      q.normalize();
-      if (i > 0 && q.dot(previous) < 0) q.coeffs() = -q.coeffs();
-      previous = q;
-      for (double c : {q.x(), q.y(), q.z(), q.w()}) rotations.push_back(static_cast<float>(c));
+      internal::AppendContinuousQuaternion(q, i == 0, &previous, &rotations);
     }
     add_channel(target.joint_nodes[j], "rotation",
                 AddFloatAccessor(&model, rotations, TINYGLTF_TYPE_VEC4, 4));
