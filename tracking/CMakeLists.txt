@@ -7,7 +7,9 @@ add_library(muybridge_tracking
   src/tracks.cc
   src/temporal.cc
   src/trajectories.cc
-  src/offsets.cc)
+  src/offsets.cc
+  src/guided.cc
+  src/square_check.cc)
 target_include_directories(muybridge_tracking PUBLIC include)
 target_link_libraries(muybridge_tracking
   PUBLIC muybridge_capture PkgConfig::APRILTAG Ceres::ceres ${OpenCV_LIBS} Threads::Threads)

@@ -21,6 +21,7 @@
 
 #include "muybridge/capture/io.h"
 #include "muybridge/capture/take.h"
+#include "muybridge/tracking/guided.h"
 #include "muybridge/tracking/offsets.h"
 #include "muybridge/tracking/tracks.h"
 
@@ -106,10 +107,12 @@ Figures Score(const std::vector<Observation2d>& obs, const std::map<ViewKey, Tru
 void PrintRun(const char* name, const TrackSummary& s, double cpu_s) {
   std::printf(
       "%-18s wall %6.3f s  thread CPU %6.3f s  detect %6.3f s  decode %6.3f s  detections %5ld  "
-      "tracked %4ld  backfilled %4ld  verified %4ld  full passes %4ld  crop passes %5ld  "
+      "tracked %4ld  backfilled %4ld  verified %4ld (%ld flowed)  full passes %4ld  crop passes "
+      "%5ld  "
       "rejected %ld + %ld geometry\n",
       name, s.timing.wall_s, cpu_s, s.timing.detect_s, s.timing.decode_s, s.detections, s.tracked,
-      s.backfilled, s.verified, s.full_frame_passes, s.roi_passes, s.rejected, s.rejected_geometry);
+      s.backfilled, s.verified, s.verified_flowed, s.full_frame_passes, s.roi_passes, s.rejected,
+      s.rejected_geometry);
   if (s.full_frame_passes + s.roi_passes > 0) {
     std::printf("%-18s of detect: full-frame %.3f s, crops %.3f s, flow %.3f s\n", "",
                 s.timing.full_frame_s, s.timing.roi_s, s.timing.flow_s);
@@ -167,8 +170,22 @@ int main(int argc, char** argv) {
   app.add_option("--subject-scale", topt.subject_scale, "temporal: subject region scale");
   app.add_option("--other", topt.retry_other_encoding, "temporal: retry on the other encoding");
   app.add_option("--verify", topt.verify_known, "temporal: FitKnownTag before the detector");
+  app.add_option("--verify-errors", topt.verify_max_errors, "temporal: FitKnownTag cells wrong");
+  app.add_option("--verify-search", topt.verify_search_px, "temporal: FitKnownTag search (px)");
+  app.add_option("--verify-flowed", topt.verify_flowed,
+                 "temporal: FitKnownTag from flowed corners");
   app.add_option("--subject-other", topt.subject_other_encoding,
                  "temporal: subject region on the other encoding too");
+  GuidedOptions gopt;
+  app.add_option("--guided-rounds", gopt.rounds, "guided detection rounds after temporal (0: off)");
+  app.add_option("--guided-interp", gopt.max_interpolate_frames,
+                 "guided: frames interpolated over");
+  app.add_option("--guided-interp2d", gopt.max_interpolate_frames_2d,
+                 "guided: frames interpolated over in 2D");
+  app.add_option("--guided-errors", gopt.max_errors, "guided: cells allowed wrong");
+  app.add_option("--guided-angle", gopt.max_view_angle_deg, "guided: largest view angle (deg)");
+  app.add_option("--guided-edge", gopt.min_edge_px, "guided: smallest projected edge (px)");
+  app.add_option("--guided-search", gopt.search_px, "guided: FitKnownTag search (px)");
   app.add_option("--lost-widen", topt.lost_search_widen, "temporal: lost search widening");
   bool temporal_only = false, fit_edges = true;
   int repeat = 3;
@@ -236,10 +253,30 @@ int main(int argc, char** argv) {
       }
       tracked = run(temporal, &temporal_s, &temporal_cpu);
     }
+    // Guided detection after temporal tracking (needs the rig), timed once.
+    std::error_code rig_ec;
+    const fs::path rig_file = fs::exists(take.cameras_path(), rig_ec)
+                                  ? take.cameras_path()
+                                  : take.truth_dir() / "cameras.json";
+    std::vector<Observation2d> guided;
+    GuidedSummary guided_s;
+    double guided_cpu = 0;
+    if (gopt.rounds > 0 && fs::exists(rig_file, rig_ec)) {
+      const double c0 = thread_cpu_s();
+      guided = GuidedDetect(ReadRig(rig_file), video, take.cameras, tracked, {}, temporal, gopt,
+                            &guided_s);
+      guided_cpu = thread_cpu_s() - c0;
+      std::printf(
+          "guided             wall %6.3f s  thread CPU %6.3f s  decode %6.3f s  search %6.3f s"
+          "  requests %ld  found %ld  (%ld were tracked)\n",
+          guided_s.wall_s, guided_cpu, guided_s.decode_s, guided_s.search_s, guided_s.requests,
+          guided_s.found, guided_s.replaced_tracked);
+    }
 
     if (!write_dir.empty()) {
       if (!temporal_only) WriteTracks2dCsv(fs::path(write_dir) / "full.csv", full);
       WriteTracks2dCsv(fs::path(write_dir) / "temporal.csv", tracked);
+      if (!guided.empty()) WriteTracks2dCsv(fs::path(write_dir) / "guided.csv", guided);
     }
     std::printf("take %s: %d cameras, %d frames, one thread\n", take.dir.c_str(),
                 temporal_s.cameras, temporal_s.frames);
@@ -257,6 +294,13 @@ int main(int argc, char** argv) {
           "detection %.2fx\n",
           full_s.timing.wall_s / temporal_s.timing.wall_s, full_cpu / temporal_cpu,
           full_s.timing.detect_s / temporal_s.timing.detect_s);
+      if (guided_s.wall_s > 0) {
+        const double w = temporal_s.timing.wall_s + guided_s.wall_s, c = temporal_cpu + guided_cpu;
+        std::printf(
+            "speed-up of temporal+guided over full-frame (same options): wall %.2fx, thread CPU "
+            "%.2fx; over today's full-frame: wall %.2fx, thread CPU %.2fx\n",
+            filtered_s.timing.wall_s / w, filtered_cpu / c, full_s.timing.wall_s / w, full_cpu / c);
+      }
     }
 
     std::error_code ec;
@@ -264,9 +308,12 @@ int main(int argc, char** argv) {
     if (fs::exists(truth_tracks, ec)) {
       const auto truth = ReadTruth(truth_tracks);
       const std::pair<const char*, const std::vector<Observation2d>*> runs[] = {
-          {"full-frame", &full}, {"full-frame+opts", &full_filtered}, {"temporal+opts", &tracked}};
+          {"full-frame", &full},
+          {"full-frame+opts", &full_filtered},
+          {"temporal+opts", &tracked},
+          {"temporal+guided", &guided}};
       for (const auto& [name, obs] : runs) {
-        if (obs->empty() && temporal_only) continue;
+        if (obs->empty() && (temporal_only || obs == &guided)) continue;
         const Figures f = Score(*obs, truth);
         std::printf(
             "%-18s detection_rate %.4f  tracked_fraction %.4f  sum %.4f  corner_rmse_px %.4f  "

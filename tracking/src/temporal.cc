@@ -104,6 +104,10 @@ class TemporalTracker {
   std::map<int, TagDetection> DetectAround(const cv::Mat& grey, const std::vector<Wanted>& wanted,
                                            bool first_pass_only = false,
                                            std::map<int, int>* pass = nullptr);
+  // FitKnownTag from `start` (frame coordinates); true with `d` the verified detection when
+  // the tag's code reads within max_hamming and the quad passes the filter. Counted in
+  // `verified`.
+  bool VerifyAt(const cv::Mat& grey, int id, const Quad& start, TagDetection* d);
   // The crop searched for a tag with these corners and velocity (empty rect: none).
   Wanted CropFor(int id, const Quad& last, const Quad& velocity, bool has_velocity,
                  int frames_ahead, const cv::Size& size, double widen = 1) const;
@@ -256,39 +260,13 @@ std::map<int, TagDetection> TemporalTracker::DetectAround(const cv::Mat& grey,
   std::map<int, TagDetection> found;
   if (verify_) {
     // First without the detector: each tag where it is predicted, read from its known code.
-    const auto t0 = Clock::now();
-    cv::Mat linear;
     for (const Wanted& w : wanted) {
       if (w.rect.empty()) continue;
-      auto image = tag_images_.find(w.id);
-      if (image == tag_images_.end()) {
-        image = tag_images_.emplace(w.id, TagImage(options_.detector.family, w.id)).first;
-      }
-      if (options_.detector.linearize_srgb) {
-        SrgbToLinear(grey(w.rect), &linear);
-      } else {
-        linear = grey(w.rect);
-      }
       TagDetection d;
-      d.id = w.id;
-      const cv::Point2d offset(w.rect.x, w.rect.y);
-      for (int k = 0; k < 4; ++k) d.corners[k] = w.predicted[k] - offset;
-      if (!FitKnownTag(linear, image->second, black_cells_, &d.corners, &d.decision_margin,
-                       options_.detector.max_hamming, t_.verify_min_contrast,
-                       t_.verify_search_px)) {
-        continue;
-      }
-      for (cv::Point2d& p : d.corners) p += offset;
-      d.center = QuadCenter(d.corners);
-      // (Not counted as rejected when the filter fails it: the detector may find it yet.)
-      if (options_.filter.enabled && !RejectReason(d, grey.size(), options_.filter).empty()) {
-        continue;
-      }
-      if (!found.emplace(w.id, d).second) continue;
-      ++out_->verified;
+      if (!VerifyAt(grey, w.id, w.predicted, &d)) continue;
+      found.emplace(w.id, d);
       if (pass != nullptr) (*pass)[w.id] = -1;
     }
-    out_->roi_s += Seconds(t0, Clock::now());
   }
   const bool other = t_.retry_other_encoding && options_.detector.linearize_srgb &&
                      options_.detector.fit_edges_linear;
@@ -325,6 +303,53 @@ std::map<int, TagDetection> TemporalTracker::DetectAround(const cv::Mat& grey,
     }
   }
   return found;
+}
+
+bool TemporalTracker::VerifyAt(const cv::Mat& grey, int id, const Quad& start, TagDetection* d) {
+  const auto t0 = Clock::now();
+  auto image = tag_images_.find(id);
+  if (image == tag_images_.end()) {
+    image = tag_images_.emplace(id, TagImage(options_.detector.family, id)).first;
+  }
+  // The region FitKnownTag may read: the quad, its white border and the search.
+  double x0 = start[0].x, x1 = x0, y0 = start[0].y, y1 = y0;
+  for (const cv::Point2d& q : start) {
+    x0 = std::min(x0, q.x);
+    x1 = std::max(x1, q.x);
+    y0 = std::min(y0, q.y);
+    y1 = std::max(y1, q.y);
+  }
+  const double grow = 0.25 * std::max(x1 - x0, y1 - y0) + t_.verify_search_px + 4;
+  const cv::Rect rect = cv::Rect(cv::Point(static_cast<int>(std::floor(x0 - grow)),
+                                           static_cast<int>(std::floor(y0 - grow))),
+                                 cv::Point(static_cast<int>(std::ceil(x1 + grow)) + 1,
+                                           static_cast<int>(std::ceil(y1 + grow)) + 1)) &
+                        cv::Rect(0, 0, grey.cols, grey.rows);
+  bool ok = false;
+  if (rect.width >= 8 && rect.height >= 8) {
+    cv::Mat linear;
+    if (options_.detector.linearize_srgb) {
+      SrgbToLinear(grey(rect), &linear);
+    } else {
+      linear = grey(rect);
+    }
+    d->id = id;
+    const cv::Point2d offset(rect.x, rect.y);
+    for (int k = 0; k < 4; ++k) d->corners[k] = start[k] - offset;
+    ok = FitKnownTag(
+        linear, image->second, black_cells_, &d->corners, &d->decision_margin,
+        t_.verify_max_errors >= 0 ? t_.verify_max_errors : options_.detector.max_hamming,
+        t_.verify_min_contrast, t_.verify_search_px);
+    if (ok) {
+      for (cv::Point2d& p : d->corners) p += offset;
+      d->center = QuadCenter(d->corners);
+      // (Not counted as rejected when the filter fails it: the detector may find it yet.)
+      ok = !options_.filter.enabled || RejectReason(*d, grey.size(), options_.filter).empty();
+    }
+  }
+  if (ok) ++out_->verified;
+  out_->roi_s += Seconds(t0, Clock::now());
+  return ok;
 }
 
 Wanted TemporalTracker::CropFor(int id, const Quad& last, const Quad& velocity, bool has_velocity,
@@ -483,9 +508,18 @@ void TemporalTracker::Backfill(int id, int frame, const Quad& corners) {
       if (flowed >= t_.max_flow_frames) break;
       const std::map<int, Quad> f = FlowQuads(next->grey, p->grey, {{id, later, predicted}});
       if (f.empty()) break;
-      ++flowed;
       now = f.begin()->second;
-      Emit(g, id, now, QuadCenter(now), "tracked", 0.0);
+      TagDetection d;
+      if (verify_ && t_.verify_flowed && VerifyAt(p->grey, id, now, &d)) {
+        ++out_->backfilled;
+        ++out_->verified_flowed;
+        flowed = 0;
+        now = d.corners;
+        Emit(g, id, now, d.center, "detected", d.decision_margin);
+      } else {
+        ++flowed;
+        Emit(g, id, now, QuadCenter(now), "tracked", 0.0);
+      }
     }
     for (int k = 0; k < 4; ++k) velocity[k] = later[k] - now[k];
     has_velocity = true;
@@ -534,6 +568,21 @@ void TemporalTracker::Process(int frame, const cv::Mat& grey) {
   if (previous != nullptr) flowed = Flow(previous->grey, grey, to_flow);
   for (int id : to_flow) {
     if (flowed.count(id) == 0) lost.push_back(id);
+  }
+  if (verify_ && t_.verify_flowed) {
+    // Where flow put a tag, its code may still read (the prediction was too far off for
+    // FitKnownTag and the crop too blurred for the detector): then it is a detection.
+    for (auto it = flowed.begin(); it != flowed.end();) {
+      TagDetection d;
+      if (VerifyAt(grey, it->first, it->second, &d)) {
+        found.emplace(it->first, d);
+        found_pass[it->first] = -1;
+        ++out_->verified_flowed;
+        it = flowed.erase(it);
+      } else {
+        ++it;
+      }
+    }
   }
   if (!full && !lost.empty() && t_.lost_search_widen > 1) {
     // A tag may have moved further than predicted: search wider crops around the lost (at

@@ -25,6 +25,7 @@ struct CameraTrack {
   long tracked = 0;
   long backfilled = 0;
   long verified = 0;
+  long verified_flowed = 0;
   long full_frame_passes = 0;
   long roi_passes = 0;
   double decode_s = 0;

@@ -192,6 +192,8 @@ bool TemporalOptions::IsValid(std::string* error) const {
   if (!(lost_search_widen >= 1)) return Fail(error, "temporal.lost_search_widen must be >= 1");
   if (!(verify_search_px > 0)) return Fail(error, "temporal.verify_search_px must be > 0");
   if (!(verify_min_contrast >= 0)) return Fail(error, "temporal.verify_min_contrast must be >= 0");
+  if (verify_max_errors < -1 || verify_max_errors > 8)
+    return Fail(error, "temporal.verify_max_errors must be -1..8");
   return true;
 }
 
@@ -333,6 +335,7 @@ std::vector<Observation2d> TrackTake(const fs::path& video_dir,
     s.tracked += t.tracked;
     s.backfilled += t.backfilled;
     s.verified += t.verified;
+    s.verified_flowed += t.verified_flowed;
     s.full_frame_passes += t.full_frame_passes;
     s.roi_passes += t.roi_passes;
     s.timing.decode_s += t.decode_s;

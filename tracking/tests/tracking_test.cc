@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 #include <filesystem>
@@ -18,6 +19,7 @@
 
 #include "muybridge/capture/io.h"
 #include "muybridge/tracking/apriltag.h"
+#include "muybridge/tracking/guided.h"
 #include "muybridge/tracking/offsets.h"
 #include "muybridge/tracking/tracks.h"
 #include "muybridge/tracking/trajectories.h"
@@ -1282,6 +1284,269 @@ TEST(FrameOffsets, ApplyAndFiles) {
   EXPECT_EQ(ReadFrameOffsets(dir.path() / "offsets.json"), offsets);
   std::ofstream(dir.path() / "bad.json") << "{\"cam00\": 1.5}";
   EXPECT_THROW(ReadFrameOffsets(dir.path() / "bad.json"), Error);
+}
+
+}  // namespace
+}  // namespace muybridge::tracking
+
+namespace muybridge::tracking {
+namespace {
+
+// A camera at `centre` looking at the origin, world Y up (OpenCV axes: x right, y down).
+Camera LookAtOrigin(const std::string& name, const Eigen::Vector3d& centre) {
+  Camera cam;
+  cam.name = name;
+  cam.width = 640;
+  cam.height = 480;
+  cam.K << 800, 0, 319.5, 0, 800, 239.5, 0, 0, 1;
+  const Eigen::Vector3d forward = -centre.normalized();
+  const Eigen::Vector3d right = forward.cross(Eigen::Vector3d::UnitY()).normalized();
+  const Eigen::Vector3d down = forward.cross(right);
+  cam.R.row(0) = right.transpose();
+  cam.R.row(1) = down.transpose();
+  cam.R.row(2) = forward.transpose();
+  cam.t = -cam.R * centre;
+  return cam;
+}
+
+// FitKnownTag's error budget (TemporalOptions::verify_max_errors, GuidedOptions::max_errors
+// default to 3 cells): a tag with two cells misread passes at 3 and fails at 1; another tag's
+// code read where this one is never comes near 3 (tag36h11 codes differ in at least 11 bits).
+TEST(AprilTag, FitKnownTagErrorBudgetKeepsOtherIdsOut) {
+  const int scale = 6, x0 = 30, y0 = 30;
+  cv::Mat image = RenderUpright("tag36h11", 7, scale, x0, y0, 120, 120);
+  const auto truth = UprightCorners("tag36h11", scale, x0, y0);
+  auto start = [&] {
+    auto c = truth;
+    for (auto& p : c) p += cv::Point2d(0.8, -0.6);  // a prediction 1 px off
+    return c;
+  };
+  auto read = [&](const cv::Mat& im, int id, int max_errors) {
+    auto c = start();
+    double margin = 0;
+    return FitKnownTag(im, TagImage("tag36h11", id), 8, &c, &margin, max_errors, 20, 3);
+  };
+  ASSERT_TRUE(read(image, 7, 0));
+  // Two data cells (rows 3 and 6 of the 10×10 image) painted the other way.
+  cv::Mat damaged = image.clone();
+  const cv::Mat code = TagImage("tag36h11", 7);
+  for (const cv::Point cell : {cv::Point(3, 3), cv::Point(6, 6)}) {
+    const int v = code.at<uint8_t>(cell) > 127 ? 0 : 255;
+    cv::rectangle(damaged, cv::Rect(x0 + cell.x * scale, y0 + cell.y * scale, scale, scale),
+                  cv::Scalar(v), cv::FILLED);
+  }
+  EXPECT_FALSE(read(damaged, 7, 1));
+  EXPECT_TRUE(read(damaged, 7, 3));
+  int accepted = 0;
+  for (int id = 0; id < 200; ++id) {
+    if (id != 7 && read(image, id, 3)) ++accepted;
+  }
+  EXPECT_EQ(accepted, 0);
+  TemporalOptions t;
+  t.verify_max_errors = -2;
+  std::string error;
+  EXPECT_FALSE(t.IsValid(&error));
+  EXPECT_NE(error.find("verify_max_errors"), std::string::npos);
+}
+
+// Five rows of one tag view (corners 0-3, then the centre as -1), as TrackTake writes them.
+void AddView(int frame, const std::string& camera, int tag, const std::array<cv::Point2d, 4>& q,
+             const std::string& source, std::vector<Observation2d>* obs) {
+  for (int k = -1; k < 4; ++k) {
+    const cv::Point2d p = k < 0 ? QuadCenter(q) : q[k];
+    obs->push_back({frame, camera, tag, k, p.x, p.y, source, source == "detected" ? 50.0 : 0.0});
+  }
+}
+
+// Multi-view guided detection: cameras 0 and 1 detected tag 7 (rows given); camera 2, one
+// frame behind (offset 1), shows it small and blurred, and covered in one frame; camera 3
+// sees the tag's back. The views of camera 2 are found where the others place the tag, with
+// corners within 0.3 px of the truth; the covered one is not; camera 3 is never searched
+// (it has no video: searching it would throw).
+TEST(GuidedDetect, FindsMissedViewsWhereOtherCamerasPlaceTheTag) {
+  TempDir dir;
+  const double half = 0.05;  // a 10 cm tag at 3 m: about 27 px across in camera 2
+  Rig rig;
+  rig.cameras = {LookAtOrigin("cam0", {-1.5, 0.3, 2.6}), LookAtOrigin("cam1", {1.5, 0.3, 2.6}),
+                 LookAtOrigin("cam2", {0.4, -0.2, 3.0}), LookAtOrigin("cam3", {0.2, 0.1, -3.0})};
+  // The tag faces +z; it moves 2 cm per frame along x. Corner 0 bottom-left as seen from
+  // the front (DESIGN.md §2).
+  auto corners_at = [&](int frame) {
+    const Eigen::Vector3d c(0.02 * frame, 0, 0);
+    return std::array<Eigen::Vector3d, 4>{
+        c + Eigen::Vector3d(-half, -half, 0), c + Eigen::Vector3d(half, -half, 0),
+        c + Eigen::Vector3d(half, half, 0), c + Eigen::Vector3d(-half, half, 0)};
+  };
+  auto project = [&](const Camera& cam, int frame) {
+    std::array<cv::Point2d, 4> q;
+    for (int k = 0; k < 4; ++k) {
+      Eigen::Vector2d px;
+      EXPECT_TRUE(cam.Project(corners_at(frame)[k], &px));
+      q[k] = cv::Point2d(px.x(), px.y());
+    }
+    return q;
+  };
+  std::vector<Observation2d> obs;
+  for (int f = 0; f < 4; ++f) {
+    for (int c = 0; c < 2; ++c) {
+      const auto q = project(rig.cameras[c], f);
+      AddView(f, rig.cameras[c].name, 7, q, "detected", &obs);
+    }
+  }
+  // A tracked (flowed) view of camera 2 at frame 3, 2 px off: replaced by the detection.
+  auto off = project(rig.cameras[2], 3);
+  for (auto& p : off) p += cv::Point2d(2, 0);
+  AddView(3, "cam2", 7, off, "tracked", &obs);
+
+  // Camera 2's video frame i shows reference frame i + 1: rendered 8× supersampled, blurred.
+  const int scale = 40, ss = 8;
+  cv::Mat tag = TagImage("tag36h11", 7), src;
+  cv::resize(tag, src, cv::Size(), scale, scale, cv::INTER_NEAREST);
+  const auto src_corners = UprightCorners("tag36h11", scale, 0, 0);
+  const auto video = dir.path() / "video";
+  std::filesystem::create_directories(video / "cam2");
+  for (int i = 0; i < 3; ++i) {
+    const int f = i + 1;
+    const auto q = project(rig.cameras[2], f);
+    std::vector<cv::Point2f> from, to;
+    for (int k = 0; k < 4; ++k) {
+      from.emplace_back(src_corners[k]);
+      to.emplace_back((q[k].x + 0.5) * ss - 0.5, (q[k].y + 0.5) * ss - 0.5);
+    }
+    const cv::Mat h = cv::getPerspectiveTransform(from, to);
+    cv::Mat high(480 * ss, 640 * ss, CV_8UC1, cv::Scalar(90)), warped, mask;
+    cv::warpPerspective(src, warped, h, high.size(), cv::INTER_LINEAR);
+    cv::warpPerspective(cv::Mat(src.size(), CV_8UC1, cv::Scalar(255)), mask, h, high.size(),
+                        cv::INTER_NEAREST);
+    warped.copyTo(high, mask);
+    cv::Mat image;
+    cv::resize(high, image, cv::Size(640, 480), 0, 0, cv::INTER_AREA);
+    cv::GaussianBlur(image, image, cv::Size(), 0.8);
+    if (f == 2) {  // covered
+      const cv::Point2d centre = QuadCenter(q);
+      cv::rectangle(image, cv::Rect(centre.x - 25, centre.y - 25, 50, 50), cv::Scalar(90),
+                    cv::FILLED);
+    }
+    char name[32];
+    std::snprintf(name, sizeof(name), "%06d.png", i);
+    cv::imwrite((video / "cam2" / name).string(), image);
+  }
+
+  TrackOptions track;
+  track.threads = 2;
+  track.accept_ids = {7};
+  GuidedOptions options;
+  options.rounds = 1;
+  GuidedSummary summary;
+  const auto out = GuidedDetect(rig, video, {"cam0", "cam1", "cam2", "cam3"}, obs, {{"cam2", 1}},
+                                track, options, &summary);
+  // Frames 1-3 of camera 2 looked for (frame 0 is before its video); camera 3 never.
+  EXPECT_EQ(summary.requests, 3);
+  EXPECT_EQ(summary.found, 2);
+  EXPECT_EQ(summary.replaced_tracked, 1);
+  std::set<int> found_frames;
+  double worst = 0;
+  for (const Observation2d& o : out) {
+    EXPECT_NE(o.camera, "cam3");
+    if (o.camera != "cam2") continue;
+    EXPECT_EQ(o.source, "detected") << "frame " << o.frame;
+    found_frames.insert(o.frame);
+    if (o.corner >= 0)
+      worst = std::max(
+          worst, cv::norm(cv::Point2d(o.u, o.v) - project(rig.cameras[2], o.frame)[o.corner]));
+  }
+  EXPECT_EQ(found_frames, (std::set<int>{1, 3}));
+  std::cout << "[ measured ] guided detection: worst corner error " << worst << " px\n";
+  EXPECT_LT(worst, 0.3);
+  EXPECT_EQ(out.size(), obs.size() - 5 + 2 * 5);
+  for (size_t i = 1; i < out.size(); ++i) {
+    EXPECT_FALSE(std::tie(out[i].frame, out[i].camera, out[i].tag, out[i].corner) <
+                 std::tie(out[i - 1].frame, out[i - 1].camera, out[i - 1].tag, out[i - 1].corner));
+  }
+
+  // Without the offset camera 2's frames are read one frame early: the predictions miss by
+  // 5 px (2 cm at 3 m), beyond the search, and nothing is found.
+  const auto unsynced =
+      GuidedDetect(rig, video, {"cam0", "cam1", "cam2", "cam3"}, obs, {}, track, options, &summary);
+  EXPECT_EQ(summary.found, 0);
+  GuidedOptions bad;
+  bad.max_view_angle_deg = 95;
+  std::string error;
+  EXPECT_FALSE(bad.IsValid(&error));
+  EXPECT_THROW(GuidedDetect(rig, video, {"cam0"}, obs, {}, track, bad, nullptr), Error);
+}
+
+}  // namespace
+}  // namespace muybridge::tracking
+
+namespace muybridge::tracking {
+namespace {
+
+// Two 0.1 m tags in two frames, corners within 1 mm of their squares (seeded noise), and
+// a third tag whose edge is unknown. In frame 1 tag 5's corner 2 is 20 mm off along a
+// diagonal direction (as a view off along the other camera's epipolar line puts it): it
+// alone is dropped. Frame 1's tag 6 has only corners 0 and 1, 15 mm too far apart: both
+// go. The unknown tag and a filled sample far off are kept; the order is kept.
+TEST(SquareCheck, DropsCornersOffTheirTagsSquare) {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0, 0.0005);
+  const double s = 0.1;
+  const Eigen::Vector3d square[4] = {{0, 0, 0}, {s, 0, 0}, {s, s, 0}, {0, s, 0}};
+  std::vector<Marker3d> markers;
+  auto add = [&](int frame, int tag, int corner, const Eigen::Vector3d& x, bool filled) {
+    Marker3d m;
+    m.frame = frame;
+    m.tag = tag;
+    m.corner = corner;
+    m.x = x + Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    m.filled = filled;
+    markers.push_back(m);
+  };
+  const Eigen::Matrix3d R =
+      Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  for (int f = 0; f < 2; ++f) {
+    for (int k = 0; k < 4; ++k) {
+      Eigen::Vector3d x = Eigen::Vector3d(1, 0.5, f) + R * square[k];
+      if (f == 1 && k == 2) x += 0.02 * Eigen::Vector3d(1, 1, 0).normalized();
+      add(f, 5, k, x, false);
+    }
+    for (int k = 0; k < (f == 1 ? 2 : 4); ++k) {
+      Eigen::Vector3d x = Eigen::Vector3d(-1, 0.5, f) + square[k];
+      if (f == 1 && k == 1) x.x() += 0.015;
+      add(f, 6, k, x, false);
+    }
+    add(f, 9, 0, Eigen::Vector3d(0, 0, 0), false);
+    add(f, 9, 1, Eigen::Vector3d(0.5, 0, 0), false);  // unknown edge: not checked
+  }
+  add(1, 5, 2, Eigen::Vector3d(3, 3, 3), true);  // filled: not checked
+  const std::vector<Marker3d> before = markers;
+  SquareCheckSummary summary;
+  DropOffSquareCorners(&markers, {{5, s}, {6, s}}, SquareCheckOptions{}, &summary);
+  EXPECT_EQ(summary.checked, 4 + 4 + 4 + 2);
+  EXPECT_EQ(summary.dropped, 3);
+  ASSERT_EQ(markers.size(), before.size() - 3);
+  auto has = [&](int frame, int tag, int corner, bool filled) {
+    return std::any_of(markers.begin(), markers.end(), [&](const Marker3d& m) {
+      return m.frame == frame && m.tag == tag && m.corner == corner && m.filled == filled;
+    });
+  };
+  EXPECT_FALSE(has(1, 5, 2, false));
+  EXPECT_TRUE(has(1, 5, 2, true));
+  EXPECT_TRUE(has(1, 5, 0, false) && has(1, 5, 1, false) && has(1, 5, 3, false));
+  EXPECT_FALSE(has(1, 6, 0, false) || has(1, 6, 1, false));
+  for (int k = 0; k < 4; ++k) EXPECT_TRUE(has(0, 5, k, false) && has(0, 6, k, false));
+  EXPECT_TRUE(has(0, 9, 1, false) && has(1, 9, 1, false));
+  // Order kept: the survivors appear in their original order.
+  size_t j = 0;
+  for (const Marker3d& m : before)
+    if (j < markers.size() && m.frame == markers[j].frame && m.tag == markers[j].tag &&
+        m.corner == markers[j].corner && m.filled == markers[j].filled)
+      ++j;
+  EXPECT_EQ(j, markers.size());
+
+  SquareCheckOptions bad;
+  bad.tolerance_fraction = 0;
+  EXPECT_THROW(DropOffSquareCorners(&markers, {}, bad, nullptr), Error);
 }
 
 }  // namespace

@@ -76,6 +76,15 @@ struct TemporalOptions {
   bool verify_known = true;
   double verify_search_px = 3;
   double verify_min_contrast = 20;
+  // A tag that flow follows is looked for again by FitKnownTag from its flowed corners: when
+  // its code reads there, the view is a detection (with fitted edges), not `tracked`. Horse
+  // ring (8 cameras, realistic): detection_rate 0.887 -> 0.919, tracked_fraction 0.043 -> 0.012.
+  bool verify_flowed = true;
+  // Cells of the code (with its borders: 100 for tag36h11) FitKnownTag may read wrong; -1:
+  // DetectorOptions::max_hamming. A tag followed is where it is predicted, so a few misread
+  // cells of a small or blurred tag (2 px a cell) are no risk of a wrong id: content that is
+  // not the tag reads about half its cells wrong.
+  int verify_max_errors = 3;
   // Crop around a predicted tag: its bounding box grown by roi_margin_px + roi_margin_speed ·
   // (fastest corner's predicted motion, px/frame) + roi_margin_fraction · (box's larger side);
   // a tag without a velocity yet counts as moving unknown_speed_px per frame.
@@ -154,6 +163,7 @@ struct TrackSummary {
   long tracked = 0;            // views followed by optical flow (source "tracked")
   long backfilled = 0;         // detections found by searching previous frames backwards
   long verified = 0;           // detections by FitKnownTag (TemporalOptions::verify_known)
+  long verified_flowed = 0;    // of those, from flowed corners (TemporalOptions::verify_flowed)
   long full_frame_passes = 0;  // full-frame detections (image × camera)
   long roi_passes = 0;         // crop detections
   TrackTiming timing;
@@ -226,6 +236,29 @@ struct TriangulationSummary {
 std::vector<Marker3d> Triangulate(const Rig& rig, const std::vector<Observation2d>& obs,
                                   const TriangulationOptions& options,
                                   TriangulationSummary* summary);
+
+// The tag's own geometry as a check on triangulated corners: the four corners of one tag
+// in one frame are a square of known edge (corners k and k+1 mod 4 an edge apart, k and
+// k+2 a diagonal). A corner whose distance to another corner of its square is off by more
+// than max(min_tolerance_m, tolerance_fraction · edge) is dropped, the worst first, until
+// the rest agree; two corners that disagree are both dropped (neither can be told right).
+// A view that is off along the other camera's epipolar line passes the reprojection test
+// but not this one. On the realistic horse ring demo take (8 cameras; 2 views for 45 % of
+// the samples) marker RMSE over the triangulated samples was 2.96 mm unchecked, 2.01 mm at
+// a tolerance of 10 % of the edge and 1.71 mm at 5 % (dropping 2.3 % of the samples).
+struct SquareCheckOptions {
+  double tolerance_fraction = 0.05;  // of the tag's edge
+  double min_tolerance_m = 0.003;
+  bool IsValid(std::string* error) const;
+};
+struct SquareCheckSummary {
+  long checked = 0;  // corner samples of tags with a known edge
+  long dropped = 0;
+};
+// `edge_m`: the black square's edge per tag id; samples of other tags and filled samples
+// are kept unchecked. Keeps the order of `markers`.
+void DropOffSquareCorners(std::vector<Marker3d>* markers, const std::map<int, double>& edge_m,
+                          const SquareCheckOptions& options, SquareCheckSummary* summary);
 
 // Rows sorted by frame, tag, corner; metres with 10 significant digits; atomic.
 void WriteMarkers3dCsv(const std::filesystem::path& path, const std::vector<Marker3d>& markers);
