@@ -26,7 +26,8 @@
 //    femur 0.42, tibia 0.45, hind cannon 0.30 m; pastern and hoof 0.20 m; body (croup to
 //    chest) 1.6 m. Mass is taken proportional to box volume.
 //  - tags (tag36h11, ids from 0): 12-15 cm on trunk, thorax, neck and head (both sides and
-//    top), 8.5-14 cm on the limb segments (lateral, medial, front and back faces).
+//    top); on the limb segments 11-15 cm on the lateral and medial faces (two a side on the
+//    forearm and gaskin) and 8.5-15 cm on the front and back faces.
 //
 // Limbs: each hoof has a world-frame path (planted and still while in stance, a swing arc
 // between footprints otherwise); its orientation and its cannon's are prescribed, and the
@@ -46,6 +47,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
@@ -284,14 +286,27 @@ void Horse::Build() {
                                {"shoulder", "elbow", "carpus", "fetlock"}};
     const auto& n = names[leg.fore ? 1 : 0];
     const double lengths[4] = {leg.l1, leg.l2, leg.l3, kHoofHeight};
-    // Cannons and hooves a little wider than the bone (as with boots), to carry 8.5-10 cm
-    // tags: at the ring's ~7 m, 6 cm tags would be under the 16 px detection size.
+    // Cannons and hooves a little wider than the bone (as with boots). The links are deeper
+    // (front to back) than wide, as boots with side plates, so that the lateral and medial
+    // faces carry 11-15 cm tags: the line rig's cameras stand 3.9 m off the track, 3 m
+    // apart, and see a leg from up to ~4.5 m along it, where a 10 cm tag's black square is
+    // under the 16 px detection size (the standard take lost the fore cannons that way).
+    // The front and back faces keep the width's tags (8.5-15 cm), and the long forearm and
+    // gaskin carry two tags on each side, so that a leg crossing in front hides only one.
     const double widths[4] = {leg.w1, leg.w2, 0.11, 0.13};
-    const double tags[4] = {leg.fore ? 0.12 : 0.14, leg.fore ? 0.10 : 0.11, 0.085, 0.10};
+    // Fore legs: cannon 17.5 cm deep (14 cm tags) and hoof 19 cm (15 cm tags); with 11.5
+    // and 12 cm tags the line rig lost the fore legs as the horse left the views (the tags
+    // at ~20 px were found by one camera of two). Hind legs: cannon and hoof 15 cm deep; a
+    // hind cannon deeper than its hoof stuck out past the hoof's faces at a flexed fetlock
+    // and hid the hind hooves' tags from the ring's cameras.
+    const double depths[4] = {leg.fore ? 0.19 : 0.20, 0.18, leg.fore ? 0.175 : 0.15,
+                              leg.fore ? 0.19 : 0.15};
+    const double side_tags[4] = {0.15, 0.14, leg.fore ? 0.14 : 0.115, leg.fore ? 0.15 : 0.12};
+    const double end_tags[4] = {leg.fore ? 0.12 : 0.15, leg.fore ? 0.10 : 0.11, 0.085, 0.10};
     for (int k = 0; k < 4; ++k) {
       const V offset = k == 0 ? leg.offset : V(0, -lengths[k - 1], 0);
       const int parent = k == 0 ? leg.parent : static_cast<int>(s_.joints.size()) - 1;
-      const double depth = k == 3 ? 0.15 : widths[k];
+      const double depth = depths[k];
       ik::Joint j = MakeJointWithBox(leg.prefix + "_" + n[k], parent,
                               k == 0 ? ik::JointType::kSocket : ik::JointType::kHinge, offset,
                               V(0, -0.5 * lengths[k], 0), V(widths[k], lengths[k], depth));
@@ -313,10 +328,14 @@ void Horse::Build() {
       s_.joints.push_back(j);
       const int seg = static_cast<int>(s_.joints.size()) - 1;
       const double hw = 0.5 * widths[k], hd = 0.5 * depth, y = -0.5 * lengths[k];
-      AddTag(&s_, seg, tags[k], V(leg.side * hw, y, 0), leg.side * X, Y);    // lateral
-      AddTag(&s_, seg, tags[k], V(-leg.side * hw, y, 0), -leg.side * X, Y);  // medial
-      AddTag(&s_, seg, tags[k], V(0, y, hd), Z, Y);                          // front
-      AddTag(&s_, seg, tags[k], V(0, y, -hd), -Z, Y);                        // back
+      const std::vector<double> side_y =
+          k == 1 ? std::vector<double>{0.6 * y, 1.4 * y} : std::vector<double>{y};
+      for (double ys : side_y) {
+        AddTag(&s_, seg, side_tags[k], V(leg.side * hw, ys, 0), leg.side * X, Y);    // lateral
+        AddTag(&s_, seg, side_tags[k], V(-leg.side * hw, ys, 0), -leg.side * X, Y);  // medial
+      }
+      AddTag(&s_, seg, end_tags[k], V(0, y, hd), Z, Y);    // front
+      AddTag(&s_, seg, end_tags[k], V(0, y, -hd), -Z, Y);  // back
     }
     legs_.push_back(leg);
   }

@@ -31,6 +31,25 @@ double RestHeight(const ik::Skeleton& s, int j) {
   return w[j].p.y() - lowest;
 }
 
+// Height of joint `j` above the ground the rest pose stands on: the lowest of its joints
+// and of the corners of its bodies (a hoof's box reaches below the fetlock joint; a skin
+// without bodies stands on its lowest joint, as a glTF character's root on the ground).
+double StandingHeight(const ik::Skeleton& s, int j) {
+  const auto w = ik::ComputeWorldFrames(s, RestDofs(s));
+  double lowest = w[j].p.y();
+  for (size_t k = 0; k < w.size(); ++k) {
+    lowest = std::min(lowest, w[k].p.y());
+    const ik::Box& body = s.joints[k].body;
+    if (body.empty()) continue;
+    for (int c = 0; c < 8; ++c) {
+      const Eigen::Vector3d corner(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
+      lowest =
+          std::min(lowest, (w[k].p + w[k].R * (body.center + corner.cwiseProduct(body.size))).y());
+    }
+  }
+  return w[j].p.y() - lowest;
+}
+
 // The length of a leg in the rest pose: the bones from `foot` up, stopping below the pelvis,
 // below a joint with several children (a spine carrying both fore legs) and below a joint
 // at the pelvis's place (CMU's zero-length LHipJoint), so that the pelvis-to-hip offsets of
@@ -471,6 +490,38 @@ ik::Motion RetargetMotion(const ik::Skeleton& source, const ik::Motion& source_m
     sum.contact_intervals += static_cast<int>(contacts.back().size());
     for (const auto& [a, b] : contacts.back()) sum.contact_frames += b - a + 1;
   }
+  // Ground alignment. During a contact the target's foot should stand on the ground (y =
+  // 0) as it does in its rest pose (StandingHeight), raised by the source foot's height
+  // above its lowest in the clip, scaled: `ground_height`. Root scaling alone leaves a
+  // target floating or sunk when its legs stand at other angles than the source's or its
+  // foot joints sit elsewhere on the foot (a fox's toe for a horse's fetlock, 20 cm above
+  // the hoof's sole). One vertical root offset over the take, the mean over contacts, sets
+  // it down; planting then puts each foot at its own height.
+  std::vector<std::vector<double>> ground_height(target_feet.size(),
+                                                 std::vector<double>(out.poses.size(), 0.0));
+  if (options.align_ground) {
+    double sum_dy = 0;
+    int count = 0;
+    for (size_t f = 0; f < target_feet.size(); ++f) {
+      const int source_foot = source.Find(map.feet[f].first);
+      std::vector<double> ys(m.poses.size());
+      for (size_t i = 0; i < ys.size(); ++i)
+        ys[i] = ik::ComputeWorldFrames(source, m.poses[i])[source_foot].p.y();
+      const double lowest = *std::min_element(ys.begin(), ys.end());
+      const double standing = StandingHeight(target, target_feet[f]);
+      for (const auto& [a, b] : contacts[f])
+        for (int i = a; i <= b; ++i) {
+          ground_height[f][i] = standing + sum.root_scale * (ys[i] - lowest);
+          sum_dy += ground_height[f][i] -
+                    ik::ComputeWorldFrames(target, out.poses[i])[target_feet[f]].p.y();
+          ++count;
+        }
+    }
+    if (count > 0) {
+      sum.ground_offset_m = sum_dy / count;
+      for (auto& q : out.poses) q[1] += sum.ground_offset_m;
+    }
+  }
   sum.foot_skate_unplanted_mm = FootSkateMm(target, out, target_feet, contacts);
   if (options.plant && !target_feet.empty()) {
     const int n = static_cast<int>(out.poses.size());
@@ -484,17 +535,25 @@ ik::Motion RetargetMotion(const ik::Skeleton& source, const ik::Motion& source_m
       for (int f = 0; f < nf; ++f) transferred[f][i] = w[target_feet[f]].p;
     }
     for (int f = 0; f < nf; ++f) {
-      for (const auto& [a, b] : contacts[f]) {
+      // The plants: each contact's mean transferred position, at its ground height.
+      std::vector<Eigen::Vector3d> plant(contacts[f].size());
+      for (size_t c = 0; c < contacts[f].size(); ++c) {
+        const auto [a, b] = contacts[f][c];
         Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-        for (int i = a; i <= b; ++i) mean += transferred[f][i];
-        mean /= (b - a + 1);
+        double height = 0;
+        for (int i = a; i <= b; ++i) mean += transferred[f][i], height += ground_height[f][i];
+        plant[c] = mean / (b - a + 1);
+        if (options.align_ground) plant[c].y() = height / (b - a + 1);
+      }
+      for (size_t c = 0; c < contacts[f].size(); ++c) {
+        const auto [a, b] = contacts[f][c];
         for (int i = std::max(0, a - options.blend_frames);
              i <= std::min(n - 1, b + options.blend_frames); ++i) {
           const int distance = i < a ? a - i : (i > b ? i - b : 0);
           const double wgt = 1.0 - static_cast<double>(distance) / (options.blend_frames + 1);
           if (wgt > weight[f][i]) {
             weight[f][i] = wgt;
-            goal[f][i] = wgt * mean + (1 - wgt) * transferred[f][i];
+            goal[f][i] = wgt * plant[c] + (1 - wgt) * transferred[f][i];
           }
         }
       }

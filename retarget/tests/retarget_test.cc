@@ -7,7 +7,9 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <cmath>
+#include <cstdio>
 #include <string>
+#include <utility>
 
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
@@ -149,11 +151,16 @@ TEST(Retarget, MapsNamingMissingJointsAreRejected) {
   EXPECT_FALSE(error.empty());
 }
 
-// A leg whose foot stays on the ground while the pelvis passes over it (frames 0-19), then
-// swings. Retargeted with a deliberately wrong root scale (1.3) the foot skates; planting
-// holds it (skate < 1 mm) and moves only the leg.
-TEST(Retarget, PlantingRemovesFootSkate) {
+// A leg whose ankle stands still on (0.1, 0, 0) for frames 0-19 while the hip moves over
+// it (knee bent 0.4 rad), then swings forward: a 20-frame contact.
+struct PlantedLeg {
   ik::Skeleton s;
+  ik::Motion m;
+};
+
+PlantedLeg MakePlantedLeg() {
+  PlantedLeg out;
+  ik::Skeleton& s = out.s;
   s.name = "leg";
   ik::Joint pelvis;
   pelvis.name = "pelvis";
@@ -176,7 +183,7 @@ TEST(Retarget, PlantingRemovesFootSkate) {
   ankle.parent = 2;
   ankle.limits = {ik::DofLimit{-1, 1}};
   s.joints = {pelvis, hip, knee, ankle};
-  ik::Motion m;
+  ik::Motion& m = out.m;
   m.fps = 30;
   const double knee_angle = 0.4;
   for (int f = 0; f < 30; ++f) {
@@ -207,6 +214,16 @@ TEST(Retarget, PlantingRemovesFootSkate) {
     m.frames.push_back(f);
     m.poses.push_back(q);
   }
+  return out;
+}
+
+// A leg whose foot stays on the ground while the pelvis passes over it (frames 0-19), then
+// swings. Retargeted with a deliberately wrong root scale (1.3) the foot skates; planting
+// holds it (skate < 1 mm) and moves only the leg.
+TEST(Retarget, PlantingRemovesFootSkate) {
+  const PlantedLeg leg = MakePlantedLeg();
+  const ik::Skeleton& s = leg.s;
+  const ik::Motion& m = leg.m;
   JointMap map = MatchByName(s, s);
   map.feet = {{"ankle", "ankle"}};
   RetargetOptions options;
@@ -235,6 +252,62 @@ TEST(Retarget, PlantingRemovesFootSkate) {
   EXPECT_NEAR(moving.source_ground_velocity.z(), -1.0, 1e-6);
   EXPECT_EQ(moving.contact_intervals, 1);
   EXPECT_LT(moving.foot_skate_mm, 1.0);
+}
+
+// A target whose planted joint is a toe 8 cm below and 10 cm ahead of the ankle the source
+// plants (a fox's paw for a horse's fetlock): mapped bone for bone, the toe stands off the
+// ground during the contact. Ground alignment shifts the root once so that the toe is at
+// its rest height (0: the lowest joint of the rest pose) on average over the contact,
+// within 1 mm, without planting; planting then holds it there in every contact frame
+// (1 mm).
+TEST(Retarget, GroundAlignmentSetsATargetOnItsFeet) {
+  const PlantedLeg leg = MakePlantedLeg();
+  ik::Skeleton target = leg.s;
+  ik::Joint toe;
+  toe.name = "toe";
+  toe.type = ik::JointType::kHinge;
+  toe.parent = 3;
+  toe.offset = {0, -0.08, 0.1};
+  toe.limits = {ik::DofLimit{-1, 1}};
+  target.joints.push_back(toe);
+  JointMap map = MatchByName(leg.s, target);
+  map.feet = {{"ankle", "toe"}};
+  const int toe_index = target.Find("toe");
+  RetargetOptions options;
+  const auto contacts = DetectContacts(leg.s, leg.m, leg.s.Find("ankle"), options);
+  ASSERT_EQ(contacts.size(), 1u);
+  ASSERT_GE(contacts[0].second - contacts[0].first, 15);
+
+  // Mean and largest |height| of the toe over the contact's frames.
+  auto toe_heights = [&](const ik::Motion& out) {
+    double sum = 0, worst = 0;
+    for (int i = contacts[0].first; i <= contacts[0].second; ++i) {
+      const double y = ik::ComputeWorldFrames(target, out.poses[i])[toe_index].p.y();
+      sum += y;
+      worst = std::max(worst, std::abs(y));
+    }
+    return std::make_pair(sum / (contacts[0].second - contacts[0].first + 1), worst);
+  };
+  options.plant = false;
+  options.align_ground = false;
+  RetargetSummary off_summary;
+  const auto off = toe_heights(RetargetMotion(leg.s, leg.m, target, map, options, &off_summary));
+  EXPECT_GT(std::abs(off.first), 0.02);  // 2 cm or more off the ground
+  EXPECT_EQ(off_summary.ground_offset_m, 0);
+
+  options.align_ground = true;
+  RetargetSummary aligned_summary;
+  const auto aligned =
+      toe_heights(RetargetMotion(leg.s, leg.m, target, map, options, &aligned_summary));
+  EXPECT_NEAR(aligned.first, 0, 1e-3);
+  EXPECT_NEAR(aligned_summary.ground_offset_m, -off.first, 1e-9);
+
+  options.plant = true;
+  RetargetSummary planted_summary;
+  const auto planted =
+      toe_heights(RetargetMotion(leg.s, leg.m, target, map, options, &planted_summary));
+  EXPECT_LT(planted.second, 1e-3);
+  EXPECT_LT(planted_summary.foot_skate_mm, 1.0);
 }
 
 // Resampled from 30 to 60 fps onto the same skeleton: every second output frame is a

@@ -95,6 +95,14 @@ struct RetargetOptions {
   int blend_frames = 3;        // frames on each side of a contact over which IK eases in/out
   // Root position scale; 0: the ratio of leg lengths (or hip heights, without feet).
   double root_scale = 0;
+  // Shift the root vertically, by one offset over the take, so that during the source's
+  // contacts the target's feet stand on the ground (y = 0) as high as they do in the
+  // target's rest pose (above its lowest joint or body corner), raised by the source foot's
+  // height above its lowest in the clip times root_scale; planting then holds each foot at
+  // that height (RetargetSummary::ground_offset_m). Without it a target whose legs stand at
+  // other angles than the source's, or whose foot joints sit elsewhere on the foot, floats
+  // above the ground or sinks into it.
+  bool align_ground = true;
   bool IsValid(std::string* error) const;
 };
 
@@ -110,6 +118,7 @@ struct RetargetSummary {
   // target has no limits (every DOF within [-π, π]).
   std::optional<int> joint_limit_violations;
   double max_plant_error_mm = 0;  // largest foot distance from its plant during contacts
+  double ground_offset_m = 0;     // the vertical root shift of align_ground (metres)
   // The ground velocity of a source moving in place (m/s; zero when it travels itself).
   Eigen::Vector3d source_ground_velocity = Eigen::Vector3d::Zero();
 };
