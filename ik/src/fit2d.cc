@@ -31,9 +31,8 @@ bool Fit2dOptions::IsValid(std::string* error) const {
   return true;
 }
 
+namespace internal {
 namespace {
-
-using internal::ChainLink;
 
 // Reprojection residuals of one tag's corners in one camera: 2 per corner,
 //   sqrt(weight)·(project_cam(world_from_segment · corner) − px),
@@ -46,11 +45,11 @@ struct ReprojectionFunctor {
   std::vector<double> sqrt_weights;
   template <typename T>
   bool operator()(T const* const* p, T* r) const {
-    Mat3<T> R = internal::LinkRotation<T>(chain[0], p[1]);
+    Mat3<T> R = LinkRotation<T>(chain[0], p[1]);
     Vec3<T> t(p[0][0], p[0][1], p[0][2]);
     for (size_t k = 1; k < chain.size(); ++k) {
       t = t + R * chain[k].offset.cast<T>();
-      R = R * internal::LinkRotation<T>(chain[k], p[k + 1]);
+      R = R * LinkRotation<T>(chain[k], p[k + 1]);
     }
     for (size_t c = 0; c < corners.size(); ++c) {
       const Vec3<T> x = R * corners[c].cast<T>() + t;
@@ -63,6 +62,31 @@ struct ReprojectionFunctor {
   }
 };
 constexpr int kStride = 8;
+
+}  // namespace
+
+ceres::CostFunction* NewReprojectionCost(std::vector<ChainLink> chain, const Camera* camera,
+                                         std::vector<Eigen::Vector3d> corners,
+                                         std::vector<Eigen::Vector2d> px,
+                                         const std::vector<double>& weights) {
+  auto* f = new ReprojectionFunctor;
+  f->chain = std::move(chain);
+  f->camera = camera;
+  f->corners = std::move(corners);
+  f->px = std::move(px);
+  for (double w : weights) f->sqrt_weights.push_back(std::sqrt(w));
+  auto* cost = new ceres::DynamicAutoDiffCostFunction<ReprojectionFunctor, kStride>(f);
+  cost->AddParameterBlock(3);
+  for (const auto& l : f->chain) cost->AddParameterBlock(ParameterBlockSize(l.type));
+  cost->SetNumResiduals(static_cast<int>(2 * f->corners.size()));
+  return cost;
+}
+
+}  // namespace internal
+
+namespace {
+
+using internal::ChainLink;
 
 bool UsableCorner(const Skeleton& s, const Rig& rig, const CornerObservation2d& o) {
   return o.marker >= 0 && o.marker < static_cast<int>(s.markers.size()) && o.camera >= 0 &&
@@ -108,7 +132,7 @@ struct ReprojectionSolver::Impl {
   const Skeleton& s;
   const Rig& rig;
   Fit2dOptions opt;
-  const internal::BlockLayout layout;  // per joint, into params
+  const internal::BlockLayout layout;          // per joint, into params
   std::vector<std::vector<ChainLink>> chains;  // per marker
   std::vector<std::vector<int>> chain_joints;  // per marker
 
@@ -152,8 +176,8 @@ FrameResult ReprojectionSolver::Solve(const FrameObservations2d& obs,
   const int n = s.num_dofs();
   if (initial.size() != n || (previous.size() != n && previous.size() != 0))
     throw Error("fit2d solver: a warm-start pose has " + std::to_string(initial.size()) + "/" +
-                std::to_string(previous.size()) + " values, the skeleton has " +
-                std::to_string(n) + " DOFs");
+                std::to_string(previous.size()) + " values, the skeleton has " + std::to_string(n) +
+                " DOFs");
   FrameResult r;
   r.frame = obs.frame;
   r.pose = initial;
@@ -198,22 +222,18 @@ FrameResult ReprojectionSolver::Solve(const FrameObservations2d& obs,
   std::vector<int> group_sizes;
   for (const auto& [key, cs] : groups) {
     const int mi = key.second;
-    auto* f = new ReprojectionFunctor;
-    f->chain = m.chains[mi];
-    f->camera = &m.rig.cameras[key.first];
+    std::vector<Eigen::Vector3d> corners;
+    std::vector<Eigen::Vector2d> px;
+    std::vector<double> weights;
     for (const auto* c : cs) {
-      f->corners.push_back(s.markers[mi].CornerInSegment(c->corner));
-      f->px.push_back(c->px);
-      f->sqrt_weights.push_back(std::sqrt(c->weight));
+      corners.push_back(s.markers[mi].CornerInSegment(c->corner));
+      px.push_back(c->px);
+      weights.push_back(c->weight);
     }
-    auto* cost = new ceres::DynamicAutoDiffCostFunction<ReprojectionFunctor, kStride>(f);
+    ceres::CostFunction* cost = internal::NewReprojectionCost(
+        m.chains[mi], &m.rig.cameras[key.first], std::move(corners), std::move(px), weights);
     std::vector<double*> blocks{params.data()};
-    cost->AddParameterBlock(3);
-    for (int ji : m.chain_joints[mi]) {
-      blocks.push_back(params.data() + m.layout.offset[ji]);
-      cost->AddParameterBlock(internal::ParameterBlockSize(s.joints[ji].type));
-    }
-    cost->SetNumResiduals(static_cast<int>(2 * cs.size()));
+    for (int ji : m.chain_joints[mi]) blocks.push_back(params.data() + m.layout.offset[ji]);
     auto* loss = new ceres::LossFunctionWrapper(
         new ceres::CauchyLoss(o.robust_scale_px * std::sqrt(static_cast<double>(cs.size()))),
         ceres::TAKE_OWNERSHIP);
@@ -236,14 +256,13 @@ FrameResult ReprojectionSolver::Solve(const FrameObservations2d& obs,
     if (internal::IsQuaternionJoint(j.type)) {
       problem.AddParameterBlock(b, 4, new ceres::EigenQuaternionManifold);
       if (has_prev && o.motion_weight_px > 0)
-        problem.AddResidualBlock(internal::NewQuaternionMotionCost(pb, o.motion_weight_px),
-                                 nullptr, b);
+        problem.AddResidualBlock(internal::NewQuaternionMotionCost(pb, o.motion_weight_px), nullptr,
+                                 b);
       bool limited = false;
       for (const auto& l : j.limits) limited = limited || l.upper - l.lower < 2 * M_PI - 1e-9;
       if (limited && o.limit_weight_px > 0)
-        problem.AddResidualBlock(new internal::EulerLimitCost(j.order, j.limits,
-                                                              hints.data() + 3 * ji,
-                                                              o.limit_weight_px),
+        problem.AddResidualBlock(new internal::EulerLimitCost(
+                                     j.order, j.limits, hints.data() + 3 * ji, o.limit_weight_px),
                                  nullptr, b);
     } else {
       problem.AddParameterBlock(b, bs);
@@ -252,8 +271,8 @@ FrameResult ReprojectionSolver::Solve(const FrameObservations2d& obs,
         problem.SetParameterUpperBound(b, k, j.limits[k].upper);
       }
       if (has_prev && o.motion_weight_px > 0)
-        problem.AddResidualBlock(internal::NewLinearMotionCost(bs, pb, o.motion_weight_px),
-                                 nullptr, b);
+        problem.AddResidualBlock(internal::NewLinearMotionCost(bs, pb, o.motion_weight_px), nullptr,
+                                 b);
     }
   }
 

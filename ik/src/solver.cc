@@ -280,8 +280,8 @@ FrameResult TooFewMarkers(const Skeleton& s, const FrameObservations& obs,
   r.frame = obs.frame;
   r.pose = initial;
   r.flagged = true;
-  r.flag_reason = "too few markers (" + std::to_string(markers) + " < " +
-                  std::to_string(min_markers) + ")";
+  r.flag_reason =
+      "too few markers (" + std::to_string(markers) + " < " + std::to_string(min_markers) + ")";
   r.rms_m = st.rms_m;
   r.max_m = st.max_m;
   r.outliers = st.outliers;
@@ -380,6 +380,67 @@ Eigen::VectorXd InitialPose(const Skeleton& s, const FrameObservations& obs) {
   return pose;
 }
 
+namespace {
+
+// Joints (with their subtrees) that no observation of `obs` constrains: no marker of the
+// joint's segment or of any segment below it is observed, so its DOFs move no residual.
+std::vector<char> UnobservedJoints(const Skeleton& s, const FrameObservations& obs) {
+  std::vector<char> seen(s.joints.size(), 0);
+  for (const auto& m : obs.markers) {
+    if (m.marker < 0 || m.marker >= static_cast<int>(s.markers.size())) continue;
+    for (int j = s.markers[m.marker].segment; j >= 0 && !seen[j]; j = s.joints[j].parent)
+      seen[j] = 1;
+  }
+  for (auto& v : seen) v = !v;
+  return seen;
+}
+
+// A solved frame leaves an unobserved joint where the minimal-motion term put it: the last
+// pose (or, before any, the rest pose of InitialPose), however far the joint moved since. On
+// a line rig, where a camera sees the subject only part of the time, whole limbs go unseen
+// for a few frames as the subject enters and leaves the views. Such a joint's DOFs take,
+// instead, the values interpolated (linearly, by frame number) between the nearest solved
+// frames before and after in which it is observed, or those of the nearest one when it is
+// observed on one side only. The fit is unchanged: those DOFs move no observed marker.
+void FillUnobservedJoints(const Skeleton& s, const std::vector<FrameObservations>& frames,
+                          std::vector<FrameResult>* results) {
+  const int nj = static_cast<int>(s.joints.size());
+  std::vector<std::vector<char>> unobserved(results->size());
+  for (size_t i = 0; i < results->size(); ++i)
+    if (!(*results)[i].flagged) unobserved[i] = UnobservedJoints(s, frames[i]);
+  const std::vector<FrameResult> solved = *results;
+  for (int j = 1; j < nj; ++j) {  // the root is observed in every solved frame
+    const int o = s.dof_offset(j), n = RotationDofs(s.joints[j].type);
+    auto observed = [&](int i) { return !solved[i].flagged && !unobserved[i][j]; };
+    const int count = static_cast<int>(solved.size());
+    int prev = -1;
+    for (int i = 0; i < count; ++i) {
+      if (solved[i].flagged) continue;
+      if (observed(i)) {
+        prev = i;
+        continue;
+      }
+      int next = i + 1;
+      while (next < count && !observed(next)) ++next;
+      if (next == count) next = -1;
+      if (prev < 0 && next < 0) break;  // never observed: nothing to go by
+      Eigen::VectorXd& q = (*results)[i].pose;
+      if (prev >= 0 && next >= 0) {
+        const double a = static_cast<double>(frames[i].frame - frames[prev].frame) /
+                         (frames[next].frame - frames[prev].frame);
+        q.segment(o, n) =
+            (1 - a) * solved[prev].pose.segment(o, n) + a * solved[next].pose.segment(o, n);
+      } else {
+        q.segment(o, n) = solved[prev >= 0 ? prev : next].pose.segment(o, n);
+      }
+    }
+  }
+  for (auto& r : *results)
+    if (!r.flagged) internal::ClampToLimits(s, &r.pose);
+}
+
+}  // namespace
+
 std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
                                        const std::vector<FrameObservations>& frames,
                                        IkSummary* summary) {
@@ -415,6 +476,7 @@ std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
     }
     results.push_back(std::move(r));
   }
+  FillUnobservedJoints(s, frames, &results);
   if (summary) {
     summary->frames = static_cast<int>(frames.size());
     summary->solved = solved;

@@ -315,6 +315,115 @@ bool EulerLimitCost::Evaluate(double const* const* p, double* r, double** jacobi
 }
 
 // ---------------------------------------------------------------------------------------
+// The active set of the bounded angles.
+
+void BoundActiveSet::AddBlock(ceres::Problem* problem, double* block, int size,
+                              const std::vector<DofLimit>& limits) {
+  const int gradient_index = bounded_.empty() ? 0 : bounded_.back().gradient_index + 1;
+  const int block_index = static_cast<int>(blocks_.size());
+  for (int k = 0; k < size; ++k) {
+    problem->SetParameterLowerBound(block, k, limits[k].lower);
+    problem->SetParameterUpperBound(block, k, limits[k].upper);
+    bounded_.push_back(
+        {block, block_index, k, size, gradient_index + k, limits[k].lower, limits[k].upper});
+    fixed_.push_back(0);
+  }
+  blocks_.push_back(block);
+  saddle_subset_.emplace_back();
+  if (size == 2) {
+    saddle_subset_.back()[0] = std::make_unique<ceres::SubsetManifold>(2, std::vector<int>{0});
+    saddle_subset_.back()[1] = std::make_unique<ceres::SubsetManifold>(2, std::vector<int>{1});
+  }
+}
+
+void BoundActiveSet::AddCallback(ceres::Solver::Options* options) {
+  if (bounded_.empty()) return;
+  options->callbacks.push_back(&bound_hit_);
+  options->update_state_every_iteration = true;  // the callback reads the angles
+}
+
+ceres::CallbackReturnType BoundActiveSet::BoundHit::operator()(const ceres::IterationSummary& it) {
+  if (it.iteration == 0) return ceres::SOLVER_CONTINUE;
+  for (size_t i = 0; i < s_->bounded_.size(); ++i)
+    if (!s_->fixed_[i] && s_->AtBound(static_cast<int>(i)))
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+  return ceres::SOLVER_CONTINUE;
+}
+
+bool BoundActiveSet::AtBound(int i) const {
+  const Bounded& b = bounded_[i];
+  const double x = b.block[b.k];
+  return x <= b.lower || x >= b.upper;
+}
+
+void BoundActiveSet::ApplyFixed(ceres::Problem* problem) {
+  for (size_t i = 0; i < bounded_.size();) {
+    const Bounded& b = bounded_[i];
+    const bool f0 = fixed_[i], f1 = b.size == 2 && fixed_[i + 1];
+    if (f0 && (b.size == 1 || f1)) {
+      problem->SetParameterBlockConstant(b.block);
+    } else if (f0 || f1) {
+      problem->SetManifold(b.block, saddle_subset_[b.block_index][f0 ? 0 : 1].get());
+    }
+    i += b.size;
+  }
+}
+
+void BoundActiveSet::ReleaseFixed(ceres::Problem* problem) {
+  for (size_t i = 0; i < bounded_.size(); i += bounded_[i].size) {
+    double* block = bounded_[i].block;
+    if (problem->IsParameterBlockConstant(block)) problem->SetParameterBlockVariable(block);
+    if (bounded_[i].size == 2 && problem->HasManifold(block)) problem->SetManifold(block, nullptr);
+  }
+}
+
+bool BoundActiveSet::FixFromGradient(ceres::Problem* problem) {
+  bool any = false;
+  for (size_t i = 0; i < bounded_.size(); ++i) any = any || AtBound(static_cast<int>(i));
+  if (!any) {
+    bool changed = false;
+    for (auto& f : fixed_) changed = changed || f, f = 0;
+    return changed;
+  }
+  ceres::Problem::EvaluateOptions eo;
+  eo.parameter_blocks = blocks_;
+  std::vector<double> g;
+  double cost;
+  problem->Evaluate(eo, &cost, nullptr, &g, nullptr);
+  bool changed = false;
+  for (size_t i = 0; i < bounded_.size(); ++i) {
+    const Bounded& b = bounded_[i];
+    const double x = b.block[b.k], gi = g[b.gradient_index];
+    const char f = (x <= b.lower && gi > 0) || (x >= b.upper && gi < 0);
+    changed = changed || f != fixed_[i];
+    fixed_[i] = f;
+  }
+  return changed;
+}
+
+int BoundActiveSet::Solve(ceres::Problem* problem, const ceres::Solver::Options& options,
+                          ceres::Solver::Summary* summary) {
+  constexpr int kMaxRounds = 4;
+  int iterations = 0;
+  std::fill(fixed_.begin(), fixed_.end(), 0);
+  if (!bounded_.empty()) FixFromGradient(problem);
+  for (int round = 0;; ++round) {
+    ApplyFixed(problem);
+    ceres::Solve(options, problem, summary);
+    iterations += summary->num_successful_steps + summary->num_unsuccessful_steps;
+    ReleaseFixed(problem);
+    if (round == kMaxRounds) break;
+    if (summary->termination_type == ceres::USER_SUCCESS) {  // a free angle reached its bound
+      for (size_t i = 0; i < bounded_.size(); ++i)
+        fixed_[i] = fixed_[i] || AtBound(static_cast<int>(i));
+      continue;
+    }
+    if (!FixFromGradient(problem)) break;  // the held angles still press on their bounds
+  }
+  return iterations;
+}
+
+// ---------------------------------------------------------------------------------------
 // The solver.
 
 namespace {
@@ -334,15 +443,6 @@ class CeresPoseSolver : public PoseSolver {
   void UpdateMarkerBlocks(const FrameObservations& obs);
   // Every tag's Cauchy loss at scale_m·sqrt(its corners).
   void SetLossScale(double scale_m);
-  // Solves with the hinge and saddle bounds handled by an active set (below); returns the
-  // iterations of all its solves, `summary` is the last one's.
-  int SolveBounded(const ceres::Solver::Options& options, ceres::Solver::Summary* summary);
-  bool AtBound(int i) const;
-  void ApplyFixed();
-  void ReleaseFixed();
-  // Fixes exactly the bounded DOFs at a bound whose cost gradient points out of it; true
-  // when that changed the set.
-  bool FixFromGradient();
 
   struct TagBlock {
     ceres::ResidualBlockId id = nullptr;
@@ -350,31 +450,6 @@ class CeresPoseSolver : public PoseSolver {
     MarkerResidualFunctor* functor = nullptr;    // autodiff (owned by its cost function)
     ceres::LossFunctionWrapper* loss = nullptr;  // owned by the problem
     std::vector<int> corners;
-  };
-  // One hinge or saddle angle with its limits. Ceres projects steps onto the bounds, but a
-  // Levenberg-Marquardt step that runs into an active bound is clipped, its predicted
-  // decrease is wrong and the trust region shrinks until nothing moves (measured here: 50
-  // iterations without converging for a knee held at its limit). So a DOF that lands on
-  // its bound is held there (constant block, or a SubsetManifold for one saddle angle) and
-  // the rest is solved again; it is released when the gradient points back inside.
-  struct Bounded {
-    double* block;
-    int joint, k, size, gradient_index;
-    double lower, upper;
-  };
-  class BoundHit : public ceres::IterationCallback {
-   public:
-    explicit BoundHit(const CeresPoseSolver* s) : s_(s) {}
-    ceres::CallbackReturnType operator()(const ceres::IterationSummary& it) override {
-      if (it.iteration == 0) return ceres::SOLVER_CONTINUE;
-      for (size_t i = 0; i < s_->bounded_.size(); ++i)
-        if (!s_->fixed_[i] && s_->AtBound(static_cast<int>(i)))
-          return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
-      return ceres::SOLVER_CONTINUE;
-    }
-
-   private:
-    const CeresPoseSolver* s_;
   };
   struct Seen {  // one frame's observations of one marker
     std::vector<int> corners;
@@ -385,13 +460,14 @@ class CeresPoseSolver : public PoseSolver {
   const Skeleton& s_;
   IkOptions opt_;
   bool autodiff_;
-  const internal::BlockLayout layout_;  // per joint, into params_ / prev_
-  std::vector<double> params_, prev_;  // [root t (3), each joint's block]
-  std::vector<double> hints_;          // 3 per joint: previous Euler DOFs
+  const internal::BlockLayout layout_;      // per joint, into params_ / prev_
+  std::vector<double> params_, prev_;       // [root t (3), each joint's block]
+  std::vector<double> hints_;               // 3 per joint: previous Euler DOFs
   std::vector<Eigen::Vector3d> bone_axis_;  // per joint (swing-twist limits)
-  double motion_on_ = 1;               // 0: this frame has no previous pose
+  double motion_on_ = 1;                    // 0: this frame has no previous pose
   std::vector<std::unique_ptr<ceres::Manifold>>
-      manifolds_;  // outlive the problem (not owned by it)
+      manifolds_;          // outlive the problem (not owned by it)
+  BoundActiveSet bounds_;  // the hinge and saddle angles (outlives the problem too)
   std::unique_ptr<ceres::Problem> problem_;
   std::vector<std::vector<double*>> marker_blocks_;
   std::vector<std::vector<ChainLink>> marker_chain_;
@@ -399,11 +475,6 @@ class CeresPoseSolver : public PoseSolver {
   std::vector<Seen> seen_;
   ceres::Solver::Options solver_options_;
   ceres::Solver::Options stage_options_;  // the graduated first stages: looser
-  std::vector<Bounded> bounded_;
-  std::vector<char> fixed_;
-  std::vector<double*> bounded_blocks_;                         // for Problem::Evaluate's gradient
-  std::vector<std::array<ceres::Manifold*, 2>> saddle_subset_;  // per joint: angle 0 / 1 held
-  BoundHit bound_hit_{this};
 };
 
 CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool autodiff)
@@ -416,7 +487,6 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
   hints_.assign(3 * s.joints.size(), 0.0);
   for (size_t ji = 0; ji < s.joints.size(); ++ji)
     bone_axis_.push_back(BoneAxis(s, static_cast<int>(ji)));
-  saddle_subset_.assign(s.joints.size(), {nullptr, nullptr});
   for (size_t ji = 0; ji < s.joints.size(); ++ji)
     if (IsQuaternionJoint(s.joints[ji].type))
       params_[layout_.offset[ji] + 3] = prev_[layout_.offset[ji] + 3] = 1;
@@ -453,20 +523,7 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
                                    nullptr, b);
     } else {
       problem_->AddParameterBlock(b, bs);
-      const int gradient_index = bounded_.empty() ? 0 : bounded_.back().gradient_index + 1;
-      for (int k = 0; k < bs; ++k) {
-        problem_->SetParameterLowerBound(b, k, j.limits[k].lower);
-        problem_->SetParameterUpperBound(b, k, j.limits[k].upper);
-        bounded_.push_back({b, static_cast<int>(ji), k, bs, gradient_index + k, j.limits[k].lower,
-                            j.limits[k].upper});
-      }
-      bounded_blocks_.push_back(b);
-      if (bs == 2) {
-        manifolds_.push_back(std::make_unique<ceres::SubsetManifold>(2, std::vector<int>{0}));
-        saddle_subset_[ji][0] = manifolds_.back().get();
-        manifolds_.push_back(std::make_unique<ceres::SubsetManifold>(2, std::vector<int>{1}));
-        saddle_subset_[ji][1] = manifolds_.back().get();
-      }
+      bounds_.AddBlock(problem_.get(), b, bs, j.limits);
       if (w > 0)
         problem_->AddResidualBlock(NewLinearMotionCost(bs, pb, w, &motion_on_), nullptr, b);
     }
@@ -480,14 +537,11 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
   tags_.resize(s.markers.size());
   seen_.resize(s.markers.size());
 
-  // Each tag's residuals touch only its chain's blocks: for the horse (20 joints, 77 tags)
-  // sparse normal equations (Eigen's simplicial LDLT) were 4× faster per frame than
-  // DENSE_NORMAL_CHOLESKY (1.4 against 5.4 ms of CPU) and 1.7× faster than DENSE_QR; for the
-  // 4-joint leg dense is faster, so small problems stay dense.
-  const bool sparse = layout_.size > 40;
-  solver_options_.linear_solver_type =
-      sparse ? ceres::SPARSE_NORMAL_CHOLESKY : ceres::DENSE_NORMAL_CHOLESKY;
-  solver_options_.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
+  // Dense normal equations: with the projected line search off (below), DENSE_NORMAL_CHOLESKY
+  // took 0.91× the CPU of SPARSE_NORMAL_CHOLESKY (Eigen) for the horse (36 tangent DOFs, 77
+  // tags) and 0.88× for the human (48, 73) in ik_bench's whole takes, and dense was already
+  // the faster for the 4-joint leg.
+  solver_options_.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
   solver_options_.max_num_iterations = opt_.max_iterations;
   solver_options_.num_threads = opt_.num_threads;
   solver_options_.logging_type = ceres::SILENT;
@@ -497,12 +551,17 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
   // more iterations for no measurable accuracy).
   solver_options_.function_tolerance = opt_.function_tolerance;
   solver_options_.gradient_tolerance = 1e-12;
-  solver_options_.parameter_tolerance = 1e-8;
-  fixed_.assign(bounded_.size(), 0);
-  if (!bounded_.empty()) {
-    solver_options_.callbacks.push_back(&bound_hit_);
-    solver_options_.update_state_every_iteration = true;  // the callback reads the DOFs
-  }
+  // A step of 1e-5 of the parameters' norm (0.05-0.1 mm or mrad for a subject metres from the
+  // origin) is far below the markers' noise; 1e-8 took 3.98 iterations a frame on the horse
+  // against 3.1 for the same joint_rmse_deg (0.0724°, ik_bench).
+  solver_options_.parameter_tolerance = 1e-5;
+  // Bounds make Ceres follow every step by a projected line search (a Jacobian evaluation
+  // per trial: 2× the evaluations for nothing here); the steps are still projected onto the
+  // bounds, and the active set (bounds_) holds the DOFs that reach one. (Jacobi scaling
+  // stays on: off saved 5 % of the CPU but moved the human take's joint_angle_rmse_deg from
+  // 4.109° to 4.123°.)
+  solver_options_.max_num_line_search_step_size_iterations = 0;
+  bounds_.AddCallback(&solver_options_);
   stage_options_ = solver_options_;
   stage_options_.max_num_iterations = std::min(opt_.max_iterations, 30);
   stage_options_.function_tolerance = 1e-5;
@@ -588,80 +647,6 @@ void CeresPoseSolver::SetLossScale(double scale_m) {
           ceres::TAKE_OWNERSHIP);
 }
 
-bool CeresPoseSolver::AtBound(int i) const {
-  const Bounded& b = bounded_[i];
-  const double x = b.block[b.k];
-  return x <= b.lower || x >= b.upper;
-}
-
-void CeresPoseSolver::ApplyFixed() {
-  for (size_t i = 0; i < bounded_.size();) {
-    const Bounded& b = bounded_[i];
-    const bool f0 = fixed_[i], f1 = b.size == 2 && fixed_[i + 1];
-    if (f0 && (b.size == 1 || f1)) {
-      problem_->SetParameterBlockConstant(b.block);
-    } else if (f0 || f1) {
-      problem_->SetManifold(b.block, saddle_subset_[b.joint][f0 ? 0 : 1]);
-    }
-    i += b.size;
-  }
-}
-
-void CeresPoseSolver::ReleaseFixed() {
-  for (size_t i = 0; i < bounded_.size(); i += bounded_[i].size) {
-    double* block = bounded_[i].block;
-    if (problem_->IsParameterBlockConstant(block)) problem_->SetParameterBlockVariable(block);
-    if (bounded_[i].size == 2 && problem_->HasManifold(block))
-      problem_->SetManifold(block, nullptr);
-  }
-}
-
-bool CeresPoseSolver::FixFromGradient() {
-  bool any = false;
-  for (size_t i = 0; i < bounded_.size(); ++i) any = any || AtBound(static_cast<int>(i));
-  if (!any) {
-    bool changed = false;
-    for (auto& f : fixed_) changed = changed || f, f = 0;
-    return changed;
-  }
-  ceres::Problem::EvaluateOptions eo;
-  eo.parameter_blocks = bounded_blocks_;
-  std::vector<double> g;
-  double cost;
-  problem_->Evaluate(eo, &cost, nullptr, &g, nullptr);
-  bool changed = false;
-  for (size_t i = 0; i < bounded_.size(); ++i) {
-    const Bounded& b = bounded_[i];
-    const double x = b.block[b.k], gi = g[b.gradient_index];
-    const char f = (x <= b.lower && gi > 0) || (x >= b.upper && gi < 0);
-    changed = changed || f != fixed_[i];
-    fixed_[i] = f;
-  }
-  return changed;
-}
-
-int CeresPoseSolver::SolveBounded(const ceres::Solver::Options& options,
-                                  ceres::Solver::Summary* summary) {
-  constexpr int kMaxRounds = 4;
-  int iterations = 0;
-  std::fill(fixed_.begin(), fixed_.end(), 0);
-  if (!bounded_.empty()) FixFromGradient();
-  for (int round = 0;; ++round) {
-    ApplyFixed();
-    ceres::Solve(options, problem_.get(), summary);
-    iterations += summary->num_successful_steps + summary->num_unsuccessful_steps;
-    ReleaseFixed();
-    if (round == kMaxRounds) break;
-    if (summary->termination_type == ceres::USER_SUCCESS) {  // a free DOF reached its bound
-      for (size_t i = 0; i < bounded_.size(); ++i)
-        fixed_[i] = fixed_[i] || AtBound(static_cast<int>(i));
-      continue;
-    }
-    if (!FixFromGradient()) break;  // the held DOFs still press on their bounds
-  }
-  return iterations;
-}
-
 FrameResult CeresPoseSolver::Solve(const FrameObservations& obs, const Eigen::VectorXd& initial,
                                    const Eigen::VectorXd& previous) {
   const int n = s_.num_dofs();
@@ -695,11 +680,11 @@ FrameResult CeresPoseSolver::Solve(const FrameObservations& obs, const Eigen::Ve
   if (median > 3 * opt_.robust_scale_m) {
     for (double scale = median / 2; scale > 2 * opt_.robust_scale_m; scale /= 2) {
       SetLossScale(scale);
-      r.iterations += SolveBounded(stage_options_, &summary);
+      r.iterations += bounds_.Solve(problem_.get(), stage_options_, &summary);
     }
     SetLossScale(opt_.robust_scale_m);
   }
-  r.iterations += SolveBounded(solver_options_, &summary);
+  r.iterations += bounds_.Solve(problem_.get(), solver_options_, &summary);
   r.cost = summary.final_cost;
   r.pose = StorePose(hint);
   const ResidualStats st = ComputeResidualStats(s_, r.pose, obs, outlier_m);

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "muybridge/capture/camera.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/ik/skeleton.h"
 #include "muybridge/ik/solver.h"
@@ -224,6 +225,30 @@ ceres::CostFunction* NewSwingTwistLimitCost(const Eigen::Vector3d& bone_axis, do
 ceres::CostFunction* NewLinearAccelerationCost(int n, double weight);
 ceres::CostFunction* NewQuaternionAccelerationCost(double weight);
 
+// Fit to 2D (fit2d.cc): the reprojection residuals of one tag's corners in one camera, 2 per
+// corner, sqrt(weight)·(project_camera(world_from_segment · corner) − px), over the blocks
+// [root translation (3), each chain joint's block] (automatic derivatives). `camera` must
+// outlive the cost function.
+ceres::CostFunction* NewReprojectionCost(std::vector<ChainLink> chain, const Camera* camera,
+                                         std::vector<Eigen::Vector3d> corners,
+                                         std::vector<Eigen::Vector2d> px,
+                                         const std::vector<double>& weights);
+
+// Subject calibration (subject_calibration.cc), automatic derivatives. The corner residuals of
+// one observed tag in one frame, 3 per corner,
+//   sqrt(weight)·(world_from_segment · (position + rotation · corner_in_tag) − observed),
+// the chain's offsets scaled by their length scales, over the blocks [root translation (3),
+// each chain joint's block, each chain joint's length scale after the root (1), the marker's
+// position on its segment (3), its rotation (4, x y z w)].
+ceres::CostFunction* NewCalibrationCornerCost(std::vector<ChainLink> chain,
+                                              std::vector<Eigen::Vector3d> corners_in_tag,
+                                              std::vector<Eigen::Vector3d> observed,
+                                              const std::vector<double>& weights);
+// The template's length prior: weight_times_length · (scale − 1), over the scale (1).
+ceres::CostFunction* NewLengthPriorCost(double weight_times_length);
+// The marker position prior: weight · (p − p0), over the position (3).
+ceres::CostFunction* NewPositionPriorCost(const Eigen::Vector3d& p0, double weight);
+
 // Residual figures of a pose against one frame's observations.
 struct ResidualStats {
   double rms_m = 0, max_m = 0;  // all usable observations
@@ -249,6 +274,64 @@ FrameResult TooFewMarkers(const Skeleton& s, const FrameObservations& obs,
 std::string FlagReason(const ResidualStats& st, int min_markers, double flag_rms_m);
 // Every rotational DOF clamped into its limits.
 void ClampToLimits(const Skeleton& s, Eigen::VectorXd* pose);
+
+// The hinge and saddle angles of a Ceres problem under their bounds, solved with an active
+// set (CeresPoseSolver, InbetweenSolver). Ceres projects steps onto the bounds, but a
+// Levenberg-Marquardt step that runs into an active bound is clipped, its predicted
+// decrease is wrong and the trust region shrinks until nothing moves (measured: 50
+// iterations without converging for a knee held at its limit). So an angle that lands on
+// its bound is held there (constant block, or a SubsetManifold for one saddle angle) and
+// the rest is solved again; it is released when the gradient points back inside.
+class BoundActiveSet {
+ public:
+  BoundActiveSet() = default;
+  BoundActiveSet(const BoundActiveSet&) = delete;  // Ceres holds pointers into it
+  BoundActiveSet& operator=(const BoundActiveSet&) = delete;
+
+  // Bounds the `size` angles (1: hinge, 2: saddle) of `block`, already in `problem`, by
+  // `limits` and records them. Blocks are added in the order of the problem's gradient. The
+  // problem must not take ownership of manifolds (the set owns the saddles' subsets).
+  void AddBlock(ceres::Problem* problem, double* block, int size,
+                const std::vector<DofLimit>& limits);
+  bool empty() const { return bounded_.empty(); }
+  // With any bounded angle: the callback that stops a solve when a free angle reaches its
+  // bound goes into `options` (and the state is updated every iteration for it to read).
+  // The options must not outlive this set.
+  void AddCallback(ceres::Solver::Options* options);
+  // Solves with the active set; returns the iterations of all its solves, `summary` is the
+  // last one's. Every block is left variable, with no subset manifold.
+  int Solve(ceres::Problem* problem, const ceres::Solver::Options& options,
+            ceres::Solver::Summary* summary);
+
+ private:
+  struct Bounded {
+    double* block;
+    int block_index, k, size, gradient_index;
+    double lower, upper;
+  };
+  class BoundHit : public ceres::IterationCallback {
+   public:
+    explicit BoundHit(const BoundActiveSet* s) : s_(s) {}
+    ceres::CallbackReturnType operator()(const ceres::IterationSummary& it) override;
+
+   private:
+    const BoundActiveSet* s_;
+  };
+
+  bool AtBound(int i) const;
+  void ApplyFixed(ceres::Problem* problem);
+  void ReleaseFixed(ceres::Problem* problem);
+  // Fixes exactly the bounded angles at a bound whose cost gradient points out of it; true
+  // when that changed the set.
+  bool FixFromGradient(ceres::Problem* problem);
+
+  std::vector<Bounded> bounded_;
+  std::vector<char> fixed_;
+  std::vector<double*> blocks_;  // for Problem::Evaluate's gradient
+  // Per block: the manifolds holding a saddle's angle 0 / 1 (null for a hinge).
+  std::vector<std::array<std::unique_ptr<ceres::Manifold>, 2>> saddle_subset_;
+  BoundHit bound_hit_{this};
+};
 
 // The Ceres solver with the automatic-differentiation marker cost (for the benchmark).
 std::unique_ptr<PoseSolver> MakeCeresSolverWithAutoDiff(const Skeleton& s,

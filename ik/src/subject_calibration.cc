@@ -48,9 +48,8 @@ std::string SubjectCalibrationSummary::BriefReport() const {
   return o.str();
 }
 
+namespace internal {
 namespace {
-
-using internal::ChainLink;
 
 // Corner residuals of one observed tag in one frame, 3 per corner, over
 //   [root translation (3), each chain joint's pose block, each chain joint's length scale
@@ -63,12 +62,12 @@ struct CalibrationFunctor {
   template <typename T>
   bool operator()(T const* const* p, T* r) const {
     const size_t n = chain.size();
-    Mat3<T> R = internal::LinkRotation<T>(chain[0], p[1]);
+    Mat3<T> R = LinkRotation<T>(chain[0], p[1]);
     Vec3<T> t(p[0][0], p[0][1], p[0][2]);
     for (size_t k = 1; k < n; ++k) {
       const T scale = p[n + k][0];
       t = t + R * (chain[k].offset.cast<T>() * scale);
-      R = R * internal::LinkRotation<T>(chain[k], p[k + 1]);
+      R = R * LinkRotation<T>(chain[k], p[k + 1]);
     }
     const T* pos = p[2 * n + 0];
     const Eigen::Map<const Eigen::Quaternion<T>> q(p[2 * n + 1]);
@@ -102,6 +101,41 @@ struct PositionPrior {
   }
 };
 
+}  // namespace
+
+ceres::CostFunction* NewCalibrationCornerCost(std::vector<ChainLink> chain,
+                                              std::vector<Eigen::Vector3d> corners_in_tag,
+                                              std::vector<Eigen::Vector3d> observed,
+                                              const std::vector<double>& weights) {
+  auto* fn = new CalibrationFunctor;
+  fn->chain = std::move(chain);
+  fn->corners_in_tag = std::move(corners_in_tag);
+  fn->observed = std::move(observed);
+  for (double w : weights) fn->sqrt_weights.push_back(std::sqrt(w));
+  auto* cost = new ceres::DynamicAutoDiffCostFunction<CalibrationFunctor, kStride>(fn);
+  cost->AddParameterBlock(3);
+  for (const auto& l : fn->chain) cost->AddParameterBlock(ParameterBlockSize(l.type));
+  for (size_t k = 1; k < fn->chain.size(); ++k) cost->AddParameterBlock(1);
+  cost->AddParameterBlock(3);
+  cost->AddParameterBlock(4);
+  cost->SetNumResiduals(static_cast<int>(3 * fn->corners_in_tag.size()));
+  return cost;
+}
+
+ceres::CostFunction* NewLengthPriorCost(double weight_times_length) {
+  return new ceres::AutoDiffCostFunction<LengthPrior, 1, 1>(new LengthPrior{weight_times_length});
+}
+
+ceres::CostFunction* NewPositionPriorCost(const Eigen::Vector3d& p0, double weight) {
+  return new ceres::AutoDiffCostFunction<PositionPrior, 3, 3>(new PositionPrior{p0, weight});
+}
+
+}  // namespace internal
+
+namespace {
+
+using internal::ChainLink;
+
 int DistinctUsableMarkers(const Skeleton& s, const FrameObservations& f) {
   std::set<int> m;
   for (const auto& o : f.markers)
@@ -133,7 +167,8 @@ std::vector<int> SelectCalibrationFrames(const Skeleton& s,
     if (d > best) best = d, first = c;
   }
   std::vector<int> chosen{cand[first]};
-  for (size_t c = 0; c < cand.size(); ++c) dmin[c] = (feature(cand[c]) - feature(cand[first])).norm();
+  for (size_t c = 0; c < cand.size(); ++c)
+    dmin[c] = (feature(cand[c]) - feature(cand[first])).norm();
   while (static_cast<int>(chosen.size()) < count) {
     size_t next = 0;
     double far = -1;
@@ -182,7 +217,8 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
   std::vector<char> estimated(s.joints.size(), 0);
   for (const auto& m : s.markers)
     for (int ji : s.Chain(m.segment))
-      if (s.joints[ji].parent >= 0 && s.joints[ji].offset.norm() >= std::max(1e-9, options.min_length_m))
+      if (s.joints[ji].parent >= 0 &&
+          s.joints[ji].offset.norm() >= std::max(1e-9, options.min_length_m))
         estimated[ji] = 1;
 
   ceres::Problem::Options po;
@@ -201,30 +237,21 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
       if (by_marker[mi].empty()) continue;
       marker_seen[mi] = 1;
       const Marker& mk = s.markers[mi];
-      auto* fn = new CalibrationFunctor;
-      fn->chain = chains[mi];
+      std::vector<Eigen::Vector3d> corners_in_tag, observed;
+      std::vector<double> weights;
       for (const auto* o : by_marker[mi]) {
-        fn->corners_in_tag.push_back(Marker::CornerInTag(o->corner, mk.size));
-        fn->observed.push_back(o->x_in_world);
-        fn->sqrt_weights.push_back(std::sqrt(o->weight));
+        corners_in_tag.push_back(Marker::CornerInTag(o->corner, mk.size));
+        observed.push_back(o->x_in_world);
+        weights.push_back(o->weight);
       }
-      auto* cost = new ceres::DynamicAutoDiffCostFunction<CalibrationFunctor, kStride>(fn);
+      ceres::CostFunction* cost = internal::NewCalibrationCornerCost(
+          chains[mi], std::move(corners_in_tag), std::move(observed), weights);
       const std::vector<int> chain = s.Chain(mk.segment);
       std::vector<double*> blocks{poses[fi].data()};
-      cost->AddParameterBlock(3);
-      for (int ji : chain) {
-        blocks.push_back(poses[fi].data() + block_offset[ji]);
-        cost->AddParameterBlock(internal::ParameterBlockSize(s.joints[ji].type));
-      }
-      for (size_t k = 1; k < chain.size(); ++k) {
-        blocks.push_back(&scales[chain[k]]);
-        cost->AddParameterBlock(1);
-      }
+      for (int ji : chain) blocks.push_back(poses[fi].data() + block_offset[ji]);
+      for (size_t k = 1; k < chain.size(); ++k) blocks.push_back(&scales[chain[k]]);
       blocks.push_back(positions[mi].data());
-      cost->AddParameterBlock(3);
       blocks.push_back(rotations[mi].data());
-      cost->AddParameterBlock(4);
-      cost->SetNumResiduals(static_cast<int>(3 * by_marker[mi].size()));
       problem.AddResidualBlock(
           cost,
           new ceres::CauchyLoss(options.robust_scale_m *
@@ -259,9 +286,9 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
     problem.SetParameterLowerBound(b, 0, options.min_scale);
     problem.SetParameterUpperBound(b, 0, options.max_scale);
     if (options.length_prior_weight > 0)
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<LengthPrior, 1, 1>(new LengthPrior{
-                                   options.length_prior_weight * s.joints[ji].offset.norm()}),
-                               nullptr, b);
+      problem.AddResidualBlock(
+          internal::NewLengthPriorCost(options.length_prior_weight * s.joints[ji].offset.norm()),
+          nullptr, b);
   }
   for (size_t mi = 0; mi < s.markers.size(); ++mi) {
     if (!marker_seen[mi]) continue;
@@ -269,10 +296,9 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
     double* q = rotations[mi].data();
     problem.SetManifold(q, new ceres::EigenQuaternionManifold);
     if (options.marker_position_prior_weight > 0)
-      problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<PositionPrior, 3, 3>(
-              new PositionPrior{s.markers[mi].position, options.marker_position_prior_weight}),
-          nullptr, p);
+      problem.AddResidualBlock(internal::NewPositionPriorCost(s.markers[mi].position,
+                                                              options.marker_position_prior_weight),
+                               nullptr, p);
     if (!options.estimate_marker_rotation) {
       problem.SetParameterBlockConstant(q);
     } else if (options.marker_rotation_prior_weight > 0) {
@@ -307,8 +333,10 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
     if (estimated[ji]) out.joints[ji].offset = templ.joints[ji].offset * scales[ji];
   for (size_t mi = 0; mi < out.markers.size(); ++mi) {
     if (!marker_seen[mi]) continue;
-    out.markers[mi].position = Eigen::Vector3d(positions[mi][0], positions[mi][1], positions[mi][2]);
-    out.markers[mi].rotation = Eigen::Map<const Eigen::Quaterniond>(rotations[mi].data()).normalized();
+    out.markers[mi].position =
+        Eigen::Vector3d(positions[mi][0], positions[mi][1], positions[mi][2]);
+    out.markers[mi].rotation =
+        Eigen::Map<const Eigen::Quaterniond>(rotations[mi].data()).normalized();
   }
   if (summary) {
     summary->iterations = static_cast<int>(cs.iterations.size()) - 1;

@@ -10,6 +10,7 @@
 #include "leg_fixture.h"
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
+#include "solver_internal.h"
 
 namespace muybridge::ik {
 namespace {
@@ -26,7 +27,8 @@ Rig MakeRig() {
   const Eigen::Vector3d target(0, 0.9, 0.6);
   for (int c = 0; c < 4; ++c) {
     const double a = M_PI / 4 + c * M_PI / 2;
-    const Eigen::Vector3d centre = target + Eigen::Vector3d(3.5 * std::cos(a), 0.5, 3.5 * std::sin(a));
+    const Eigen::Vector3d centre =
+        target + Eigen::Vector3d(3.5 * std::cos(a), 0.5, 3.5 * std::sin(a));
     const Eigen::Vector3d z = (target - centre).normalized();
     const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitY()).normalized();  // image right
     const Eigen::Vector3d y = z.cross(x);                                      // image down
@@ -62,7 +64,8 @@ FrameObservations2d Project(const Skeleton& s, const Rig& rig, const Eigen::Vect
     for (int k = 0; k < nc; ++k) {
       const int c = one_camera ? (k + static_cast<int>(m) + frame) % nc : k;
       const Camera& cam = rig.cameras[c];
-      if (normal.dot(cam.center_in_world() - centre) <= 0.2 * (cam.center_in_world() - centre).norm())
+      if (normal.dot(cam.center_in_world() - centre) <=
+          0.2 * (cam.center_in_world() - centre).norm())
         continue;  // seen edge-on or from behind
       std::vector<Eigen::Vector2d> px(4);
       bool inside = true;
@@ -72,7 +75,8 @@ FrameObservations2d Project(const Skeleton& s, const Rig& rig, const Eigen::Vect
       }
       if (!inside) continue;
       for (int q = 0; q < 4; ++q)
-        obs.corners.push_back({c, static_cast<int>(m), q, px[q] + Eigen::Vector2d(n(*rng), n(*rng))});
+        obs.corners.push_back(
+            {c, static_cast<int>(m), q, px[q] + Eigen::Vector2d(n(*rng), n(*rng))});
       if (one_camera) break;
     }
   }
@@ -89,8 +93,9 @@ double JointAngleRmseDeg(const Skeleton& s, const std::vector<FrameResult>& res,
     if (res[f].flagged) continue;
     for (size_t j = 0; j < s.joints.size(); ++j) {
       const int o = s.dof_offset(static_cast<int>(j));
-      const double e = RotationAngleBetween(JointMotion<double>(s.joints[j], res[f].pose.data() + o),
-                                            JointMotion<double>(s.joints[j], truth[f].data() + o));
+      const double e =
+          RotationAngleBetween(JointMotion<double>(s.joints[j], res[f].pose.data() + o),
+                               JointMotion<double>(s.joints[j], truth[f].data() + o));
       sum += e * e;
       ++n;
     }
@@ -189,6 +194,58 @@ TEST(Fit2d, FlagsFramesItCannotDetermine) {
   std::string err;
   EXPECT_FALSE(bad.IsValid(&err));
   EXPECT_THROW(MakeReprojectionSolver(fx.s, fx.rig, bad), Error);
+}
+
+// The reprojection cost (automatic derivatives through the camera's distortion) against
+// ceres::GradientChecker's numeric derivatives, compared in the manifolds' tangent spaces
+// relative to each block's size (the checker's own entry-by-entry verdict fails on structural
+// zeros; ik_test.cc), and its residuals against forward kinematics and Camera::Project.
+TEST(CostFunctions, ReprojectionCostPassesTheGradientChecker) {
+  const Skeleton s = testing::MakeMixedLeg();
+  const Rig rig = MakeRig();
+  const int mi = 7;  // a foot tag: chain free, socket, saddle, hinge
+  const Marker& mk = s.markers[mi];
+  const internal::BlockLayout layout(s);
+  ceres::EigenQuaternionManifold quat;
+  const std::vector<const ceres::Manifold*> manifolds = {nullptr, &quat, &quat, nullptr, nullptr};
+  ceres::NumericDiffOptions nd;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const std::vector<double> weights = {1.0, 0.5, 2.0, 0.25};
+  double worst = 0;
+  for (int t = 0; t < 12; ++t) {
+    const Eigen::VectorXd pose = testing::RandomPose(s, &rng);
+    std::vector<double> blocks(layout.size);
+    internal::PoseToBlocks(s, layout, pose, blocks.data());
+    const Camera& cam = rig.cameras[t % 4];
+    std::vector<Eigen::Vector3d> corners;
+    std::vector<Eigen::Vector2d> px;
+    for (int k = 0; k < 4; ++k) {
+      corners.push_back(mk.CornerInSegment(k));
+      px.push_back(Eigen::Vector2d(640 + 300 * u(rng), 360 + 200 * u(rng)));
+    }
+    std::unique_ptr<ceres::CostFunction> cost(internal::NewReprojectionCost(
+        internal::MakeChain(s, mk.segment), &cam, corners, px, weights));
+    ASSERT_EQ(cost->parameter_block_sizes().size(), 5u);
+    ceres::GradientChecker checker(cost.get(), &manifolds, nd);
+    std::vector<const double*> params{blocks.data()};
+    for (int ji : s.Chain(mk.segment)) params.push_back(blocks.data() + layout.offset[ji]);
+    ceres::GradientChecker::ProbeResults r;
+    checker.Probe(params.data(), 1e-6, &r);
+    ASSERT_TRUE(r.return_value);
+    for (size_t b = 0; b < r.local_jacobians.size(); ++b)
+      worst = std::max(worst, (r.local_jacobians[b] - r.local_numeric_jacobians[b]).norm() /
+                                  std::max(1.0, r.local_numeric_jacobians[b].norm()));
+    const auto frames = ComputeWorldFrames(s, pose);
+    for (int k = 0; k < 4; ++k) {
+      Eigen::Vector2d uv;
+      ASSERT_TRUE(cam.Project(frames[mk.segment] * corners[k], &uv));
+      EXPECT_LT((r.residuals.segment<2>(2 * k) - std::sqrt(weights[k]) * (uv - px[k])).norm(), 1e-6)
+          << "trial " << t << " corner " << k;  // pixels; cv::projectPoints against the template
+    }
+  }
+  // Automatic derivatives against Ridders' differences: ~1e-10 of the Jacobian's size.
+  EXPECT_LT(worst, 1e-7);
 }
 
 }  // namespace

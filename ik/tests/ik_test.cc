@@ -21,6 +21,7 @@ namespace muybridge::ik {
 namespace {
 
 using testing::Deg;
+using testing::GaitPoses;
 using testing::MakeLeg;
 using testing::RandomPose;
 using testing::Synthesize;
@@ -779,6 +780,46 @@ TEST(SolveSequence, WarmStartsFlagsAndSummarises) {
     for (int f : {1, 2, 8, 11})
       EXPECT_LT(MaxAngleError(res[f].pose, truth[f]), ceres ? 1e-4 : Deg(0.5)) << f;
   }
+}
+
+// A joint whose subtree has no observation in a frame (the limb out of view) takes the values
+// interpolated between the nearest frames that observe it, or held from the nearest one at the
+// ends of the take, not the rest pose or the last pose. The gait's ankle swings ±11°, so the
+// old rest pose (0) would be off by degrees; the lerp of two exact solves is exact to 1e-9.
+TEST(SolveSequence, UnobservedLimbsInterpolateBetweenObservedFrames) {
+  const Skeleton s = MakeLeg();
+  const auto truth = GaitPoses(s, 12);
+  std::vector<FrameObservations> frames;
+  for (int f = 0; f < 12; ++f) frames.push_back(Synthesize(s, truth[f], f));
+  auto drop = [&](int f, int from_segment) {
+    auto& m = frames[f].markers;
+    m.erase(std::remove_if(m.begin(), m.end(),
+                           [&](const MarkerObservation& o) {
+                             return s.markers[o.marker].segment >= from_segment;
+                           }),
+            m.end());
+  };
+  for (int f : {0, 1, 2, 10, 11}) drop(f, 3);  // the foot unseen at both ends
+  for (int f : {5, 6, 7}) drop(f, 2);          // shank and foot unseen in the middle
+  auto solver = MakeCeresSolver(s, IkOptions{});
+  const auto res = SolveSequence(s, *solver, frames, nullptr);
+  ASSERT_EQ(res.size(), 12u);
+  for (const auto& r : res) EXPECT_FALSE(r.flagged) << r.frame;
+  const int knee = s.dof_offset(2), ankle = s.dof_offset(3);
+  for (int f : {0, 1, 2}) EXPECT_EQ(res[f].pose[ankle], res[3].pose[ankle]) << f;
+  for (int f : {10, 11}) EXPECT_EQ(res[f].pose[ankle], res[9].pose[ankle]) << f;
+  for (int f : {5, 6, 7}) {
+    const double a = (f - 4) / 4.0;
+    for (int d : {knee, ankle})
+      EXPECT_NEAR(res[f].pose[d], (1 - a) * res[4].pose[d] + a * res[8].pose[d], 1e-9) << f;
+    // The observed joints keep their exact fit.
+    EXPECT_LT((res[f].pose.head(knee) - truth[f].head(knee)).cwiseAbs().maxCoeff(), 1e-4) << f;
+    EXPECT_LT(res[f].rms_m, 1e-5) << f;
+  }
+  for (int f : {3, 4, 8, 9}) EXPECT_LT(MaxAngleError(res[f].pose, truth[f]), 1e-4) << f;
+  // Gait angles are smooth: the interpolation lands within 0.5° where a hold drifts further.
+  EXPECT_LT(std::abs(res[6].pose[ankle] - truth[6][ankle]), Deg(0.5));
+  EXPECT_GT(std::abs(truth[0][ankle]), Deg(1));  // the rest pose would be wrong here
 }
 
 TEST(Options, Validate) {

@@ -93,6 +93,20 @@ inline FrameObservations Synthesize(const Skeleton& s, const Eigen::VectorXd& po
 // uniform within its limits shrunk by `margin` (radians) on each side; for the zxy hip the
 // middle angle stays within [-70°, 40°], away from the gimbal lock at -90° (near it the
 // outer angles are ill-conditioned: a small rotation error is a large error in them).
+// The leg with every kind of link on the foot's chain, for checking cost functions: the free
+// root, the hip socket, the knee a saddle (flexion about x, then 20° of ab/adduction about
+// z) and the ankle a hinge with a rest rotation.
+inline Skeleton MakeMixedLeg() {
+  Skeleton s = MakeLeg();
+  Joint& knee = s.joints[2];
+  knee.type = JointType::kSaddle;
+  knee.order = "xz";
+  knee.limits = {{0, Deg(150)}, {Deg(-20), Deg(20)}};
+  s.joints[3].rest_rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()));
+  s.Validate("mixed leg fixture");
+  return s;
+}
+
 inline Eigen::VectorXd RandomPose(const Skeleton& s, std::mt19937* rng, double margin = Deg(5)) {
   std::uniform_real_distribution<double> u(0, 1);
   Eigen::VectorXd q(s.num_dofs());

@@ -12,6 +12,7 @@
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/ik/solver.h"
+#include "solver_internal.h"
 
 namespace muybridge::ik {
 namespace {
@@ -176,6 +177,95 @@ TEST(SubjectCalibration, RejectsBadInput) {
   std::vector<FrameObservations> frames(3);
   EXPECT_THROW(CalibrateSubject(s, frames, std::vector<Eigen::VectorXd>(2), o, nullptr), Error);
   EXPECT_THROW(CalibrateSubject(s, frames, std::vector<Eigen::VectorXd>(3), o, nullptr), Error);
+}
+
+// The largest difference of the automatic and numeric Jacobians in the manifolds' tangent
+// spaces, relative to each block's size (ceres::GradientChecker's own entry-by-entry verdict
+// fails on structural zeros; ik_test.cc).
+double WorstJacobianError(const ceres::GradientChecker::ProbeResults& r) {
+  double worst = 0;
+  for (size_t b = 0; b < r.local_jacobians.size(); ++b)
+    worst = std::max(worst, (r.local_jacobians[b] - r.local_numeric_jacobians[b]).norm() /
+                                std::max(1.0, r.local_numeric_jacobians[b].norm()));
+  return worst;
+}
+
+// The subject-calibration costs against ceres::GradientChecker, and the corner residual
+// against forward kinematics of the subject with the scaled offsets and the moved marker.
+TEST(CostFunctions, SubjectCalibrationCostsPassTheGradientChecker) {
+  const Skeleton s = testing::MakeMixedLeg();
+  const int mi = 7;  // a foot tag: chain free, socket, saddle, hinge
+  const Marker& mk = s.markers[mi];
+  const std::vector<int> chain = s.Chain(mk.segment);
+  ASSERT_EQ(chain.size(), 4u);
+  const internal::BlockLayout layout(s);
+  ceres::EigenQuaternionManifold quat;
+  // [t, pelvis, hip, knee, ankle, 3 length scales, marker position, marker rotation]
+  const std::vector<const ceres::Manifold*> manifolds = {
+      nullptr, &quat, &quat, nullptr, nullptr, nullptr, nullptr, nullptr, nullptr, &quat};
+  ceres::NumericDiffOptions nd;
+  std::mt19937 rng(8);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const std::vector<double> weights = {1.0, 0.5, 2.0, 0.25};
+  double worst = 0;
+  for (int t = 0; t < 12; ++t) {
+    const Eigen::VectorXd pose = RandomPose(s, &rng);
+    std::vector<double> blocks(layout.size);
+    internal::PoseToBlocks(s, layout, pose, blocks.data());
+    double scales[3] = {1 + 0.1 * u(rng), 1 + 0.1 * u(rng), 1 + 0.1 * u(rng)};
+    Eigen::Vector3d position = mk.position + 0.01 * Eigen::Vector3d(u(rng), u(rng), u(rng));
+    Eigen::Quaterniond rotation =
+        mk.rotation * Eigen::Quaterniond(Eigen::AngleAxisd(
+                          0.2 * u(rng), Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized()));
+    std::vector<Eigen::Vector3d> corners_in_tag, observed;
+    for (int k = 0; k < 4; ++k) {
+      corners_in_tag.push_back(Marker::CornerInTag(k, mk.size));
+      observed.push_back(Eigen::Vector3d(u(rng), 1 + u(rng), u(rng)));
+    }
+    std::unique_ptr<ceres::CostFunction> cost(internal::NewCalibrationCornerCost(
+        internal::MakeChain(s, mk.segment), corners_in_tag, observed, weights));
+    ASSERT_EQ(cost->parameter_block_sizes().size(), 10u);
+    ceres::GradientChecker checker(cost.get(), &manifolds, nd);
+    std::vector<const double*> params{blocks.data()};
+    for (int ji : chain) params.push_back(blocks.data() + layout.offset[ji]);
+    for (double& sc : scales) params.push_back(&sc);
+    params.push_back(position.data());
+    params.push_back(rotation.coeffs().data());
+    ceres::GradientChecker::ProbeResults r;
+    checker.Probe(params.data(), 1e-6, &r);
+    ASSERT_TRUE(r.return_value);
+    worst = std::max(worst, WorstJacobianError(r));
+    Skeleton moved = s;
+    for (int k = 1; k < 4; ++k) moved.joints[chain[k]].offset *= scales[k - 1];
+    moved.markers[mi].position = position;
+    moved.markers[mi].rotation = rotation;
+    const auto frames = ComputeWorldFrames(moved, pose);
+    for (int k = 0; k < 4; ++k) {
+      const Eigen::Vector3d x = frames[mk.segment] * moved.markers[mi].CornerInSegment(k);
+      EXPECT_LT((r.residuals.segment<3>(3 * k) - std::sqrt(weights[k]) * (x - observed[k])).norm(),
+                1e-12)
+          << "trial " << t << " corner " << k;
+    }
+  }
+  // Automatic derivatives against Ridders' differences: ~1e-10 of the Jacobian's size.
+  EXPECT_LT(worst, 1e-7);
+
+  // The priors: linear, so their Jacobians are their weights.
+  std::unique_ptr<ceres::CostFunction> length(internal::NewLengthPriorCost(0.7));
+  std::unique_ptr<ceres::CostFunction> position(
+      internal::NewPositionPriorCost(Eigen::Vector3d(0.1, -0.2, 0.3), 4.0));
+  const std::vector<const ceres::Manifold*> none = {nullptr};
+  ceres::GradientChecker lcheck(length.get(), &none, nd), pcheck(position.get(), &none, nd);
+  const double sc[1] = {1.2}, p[3] = {0.3, 0.1, -0.2};
+  const double* lp[1] = {sc};
+  const double* pp[1] = {p};
+  ceres::GradientChecker::ProbeResults r;
+  ASSERT_TRUE(lcheck.Probe(lp, 1e-9, &r)) << r.error_log;
+  EXPECT_NEAR(r.residuals[0], 0.7 * 0.2, 1e-12);
+  EXPECT_NEAR(r.jacobians[0](0, 0), 0.7, 1e-12);
+  ASSERT_TRUE(pcheck.Probe(pp, 1e-9, &r)) << r.error_log;
+  EXPECT_LT((r.residuals - 4.0 * Eigen::Vector3d(0.2, 0.3, -0.5)).norm(), 1e-12);
+  EXPECT_LT((r.jacobians[0] - 4.0 * Eigen::Matrix3d::Identity()).norm(), 1e-12);
 }
 
 }  // namespace

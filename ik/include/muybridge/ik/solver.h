@@ -14,7 +14,8 @@
 // clamped, so no returned pose breaks a limit. One residual block per observed tag, over the
 // parameter blocks of the chain root→segment only, with analytic Jacobians (3× faster than
 // DynamicAutoDiffCostFunction here; both are checked against each other in the tests).
-// Normal equations are sparse (Eigen) for skeletons of more than 40 parameters, dense below.
+// Dense normal equations for every size (with the projected line search off they were
+// faster than Eigen's sparse ones for the horse and the human too).
 // Hinge/saddle angles that reach a bound are held there and released when the gradient
 // points back inside (an active set: Ceres' projected steps stall on an active bound), and
 // from a far warm start the Cauchy scale is graduated down from the median corner distance.
@@ -34,8 +35,8 @@ namespace muybridge::ik {
 
 // One observed 3D position of one tag corner (triangulated marker).
 struct MarkerObservation {
-  int marker = 0;   // index into Skeleton::markers
-  int corner = 0;   // 0-3
+  int marker = 0;                                        // index into Skeleton::markers
+  int corner = 0;                                        // 0-3
   Eigen::Vector3d x_in_world = Eigen::Vector3d::Zero();  // metres
   double weight = 1.0;  // relative weight (gap-filled or tracked samples lower)
 };
@@ -71,14 +72,14 @@ struct IkOptions {
 
 struct FrameResult {
   int frame = 0;
-  Eigen::VectorXd pose;    // DOF vector (metres, radians)
-  bool flagged = false;    // true: the pose could not be determined; pose is the warm start
+  Eigen::VectorXd pose;  // DOF vector (metres, radians)
+  bool flagged = false;  // true: the pose could not be determined; pose is the warm start
   std::string flag_reason;
   int iterations = 0;
-  double cost = 0;         // final cost
+  double cost = 0;  // final cost
   // Residuals of the solved pose (also for a flagged frame, to show why it was flagged).
-  double rms_m = 0;        // RMS marker residual, metres (over the frame's observations)
-  double max_m = 0;        // largest marker residual, metres
+  double rms_m = 0;  // RMS marker residual, metres (over the frame's observations)
+  double max_m = 0;  // largest marker residual, metres
   // Observations farther than 3·flag_rms_m from the solved model. They count in rms_m and
   // max_m but not in the flag tests (rms, min_markers), so one wrong marker flags no frame;
   // a frame with more than a quarter of its observations outlying is flagged.
@@ -89,9 +90,9 @@ struct IkSummary {
   int frames = 0;
   int solved = 0;
   int flagged = 0;
-  double total_seconds = 0;   // wall clock of the whole solve
+  double total_seconds = 0;    // wall clock of the whole solve
   double mean_iterations = 0;  // over all frames (a frame flagged before solving counts 0)
-  std::string solver;         // "ceres" or "gradient-descent"
+  std::string solver;          // "ceres" or "gradient-descent"
   std::string BriefReport() const;
 };
 
@@ -116,9 +117,9 @@ struct GradientDescentOptions {
   // translation, 2·Σw·ℓ² for a rotation, ℓ from the joint to each corner it moves); μ grows
   // ×1.2 after a step that lowers E and halves after one that does not (gradient_descent.cc).
   double step = 0.5;
-  double fd_delta = 1e-6;       // Δθ for the finite difference (radians; metres for the root)
-  int max_iterations = 20000;   // per frame
-  double tolerance = 1e-12;     // stop when E changes less than this between iterations
+  double fd_delta = 1e-6;      // Δθ for the finite difference (radians; metres for the root)
+  int max_iterations = 20000;  // per frame
+  double tolerance = 1e-12;    // stop when E changes less than this between iterations
   int min_markers = 3;
   double flag_rms_m = 0.02;
   bool IsValid(std::string* error) const;
@@ -136,7 +137,11 @@ Eigen::VectorXd InitialPose(const Skeleton& s, const FrameObservations& obs);
 // Solves every frame in order, each warm-started from the last solved one (previous = that
 // pose) carried on at the velocity of the last two when they are the frame's immediate
 // predecessors; until a frame is solved, from InitialPose with no previous pose. Frames with
-// no usable observations are flagged (their pose: the last solved one). Fills `summary`.
+// no usable observations are flagged (their pose: the last solved one). A joint that
+// nothing on its segment or below observes in a solved frame (a limb out of every view as
+// the subject enters or leaves a line rig's cameras) takes DOFs interpolated between the
+// nearest solved frames that observe it (the nearest one's at the ends of the take),
+// clamped to its limits; the fit is unchanged. Fills `summary`.
 std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
                                        const std::vector<FrameObservations>& frames,
                                        IkSummary* summary);
