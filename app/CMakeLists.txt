@@ -9,5 +9,7 @@ target_compile_definitions(muybridge PRIVATE MUYBRIDGE_VERSION="${PROJECT_VERSIO
 target_link_libraries(muybridge PRIVATE muybridge_app CLI11::CLI11)
 # Fit to 2D and subject calibration glue (subject_stage.cc), and the driver comparing fits.
 target_sources(muybridge_app PRIVATE src/subject_stage.cc)
+# In-betweening along keyframed effector paths (`muybridge inbetween`).
+target_sources(muybridge_app PRIVATE src/inbetween.cc)
 add_executable(muybridge_fit2d_compare src/fit2d_compare.cc)
 target_link_libraries(muybridge_fit2d_compare PRIVATE muybridge_app)

@@ -35,7 +35,8 @@ CommandResult Muybridge(const std::string& args) {
   static int n = 0;
   const fs::path o = kRoot / ("stdout" + std::to_string(n) + ".txt");
   const fs::path e = kRoot / ("stderr" + std::to_string(n++) + ".txt");
-  const std::string cmd = "'" + kBin.string() + "' " + args + " >'" + o.string() + "' 2>'" + e.string() + "'";
+  const std::string cmd =
+      "'" + kBin.string() + "' " + args + " >'" + o.string() + "' 2>'" + e.string() + "'";
   const int status = std::system(cmd.c_str());
   CommandResult r;
   r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
@@ -68,10 +69,13 @@ class EndToEnd : public ::testing::Test {
     fs::remove_all(kRoot, ec);
     fs::create_directories(kRoot);
     // A small take: the leg, 6 cameras, 24 frames, realistic preset (H.264 video).
-    const CommandResult synth = Muybridge("synth --scene leg --rig ring --cameras 6 --frames 24 --size 1280x720 "
-                                "--preset realistic --seed 7 --out '" + (kRoot / "take").string() + "'");
+    const CommandResult synth = Muybridge(
+        "synth --scene leg --rig ring --cameras 6 --frames 24 --size 1280x720 "
+        "--preset realistic --seed 7 --out '" +
+        (kRoot / "take").string() + "'");
     ASSERT_EQ(synth.code, 0) << synth.err;
-    const CommandResult proc = Muybridge("process '" + (kRoot / "take").string() + "' --out '" + (kRoot / "out").string() + "'");
+    const CommandResult proc = Muybridge("process '" + (kRoot / "take").string() + "' --out '" +
+                                         (kRoot / "out").string() + "'");
     ASSERT_EQ(proc.code, 0) << proc.out << proc.err;
   }
   static fs::path Take() { return kRoot / "take"; }
@@ -95,14 +99,16 @@ class EndToEnd : public ::testing::Test {
     const CommandResult r = Muybridge("track '" + take.string() + "' --out '" + out.string() + "'");
     EXPECT_NE(r.code, 0);
     EXPECT_EQ(CountLines(r.err), 1) << r.err;
-    EXPECT_NE(r.err.find(file), std::string::npos) << "error does not name " << file << ": " << r.err;
+    EXPECT_NE(r.err.find(file), std::string::npos)
+        << "error does not name " << file << ": " << r.err;
     EXPECT_EQ(r.err.find("terminate"), std::string::npos) << r.err;
     EXPECT_FALSE(fs::exists(out / "tracks2d.csv"));
     EXPECT_FALSE(HasTemporaries(out));
     // The same with `process`: it reports the failure and exits non-zero.
     const fs::path pout = take.string() + "-proc";
     fs::remove_all(pout, ec);
-    const CommandResult p = Muybridge("process '" + take.string() + "' --out '" + pout.string() + "'");
+    const CommandResult p =
+        Muybridge("process '" + take.string() + "' --out '" + pout.string() + "'");
     EXPECT_NE(p.code, 0);
     const std::string summary = Slurp(pout / "summary.csv");
     EXPECT_NE(summary.find(",failed,"), std::string::npos) << summary;
@@ -128,9 +134,10 @@ TEST_F(EndToEnd, ReportMeetsFoundationAcceptance) {
 }
 
 TEST_F(EndToEnd, EveryStageWroteItsFiles) {
-  for (const char* f : {"tracks2d.csv", "markers3d.csv", "markers.trc", "motion.csv", "motion.mot", "joints3d.csv",
-                        "ik_residuals.csv", "clip.glb", "report.json", "report.html", "inputs/take.json",
-                        "inputs/subject.json", "inputs/cameras.json"})
+  for (const char* f :
+       {"tracks2d.csv", "markers3d.csv", "markers.trc", "motion.csv", "motion.mot", "joints3d.csv",
+        "ik_residuals.csv", "clip.glb", "report.json", "report.html", "inputs/take.json",
+        "inputs/subject.json", "inputs/cameras.json"})
     EXPECT_TRUE(fs::exists(Results() / f)) << f;
   const std::string summary = Slurp(kRoot / "out" / "summary.csv");
   EXPECT_EQ(summary.rfind("take,status,reason,", 0), 0u) << summary;
@@ -146,7 +153,8 @@ TEST_F(EndToEnd, StagesRunOneByOneAndGradientDescentBaseline) {
   fs::remove_all(dir, ec);
   ASSERT_EQ(Muybridge("track '" + Take().string() + "' --out '" + dir.string() + "'").code, 0);
   ASSERT_EQ(Muybridge("triangulate '" + dir.string() + "'").code, 0);
-  const CommandResult gd = Muybridge("solve '" + dir.string() + "' --solver gradient-descent --fit markers --smooth off");
+  const CommandResult gd = Muybridge("solve '" + dir.string() +
+                                     "' --solver gradient-descent --fit markers --smooth off");
   ASSERT_EQ(gd.code, 0) << gd.err;
   ASSERT_EQ(Muybridge("report '" + dir.string() + "'").code, 0);
   const json rg = ReadJson(dir / "report.json");
@@ -155,7 +163,8 @@ TEST_F(EndToEnd, StagesRunOneByOneAndGradientDescentBaseline) {
   // Ceres is at least as accurate as the notes' baseline and faster per frame.
   // (Within 2%: with temporal tracking's inputs this round measured ceres 0.0459° against
   // gradient descent 0.0455°.)
-  EXPECT_LE(rc["ik"]["joint_angle_rmse_deg"].get<double>(), 1.02 * rg["ik"]["joint_angle_rmse_deg"].get<double>() + 1e-9);
+  EXPECT_LE(rc["ik"]["joint_angle_rmse_deg"].get<double>(),
+            1.02 * rg["ik"]["joint_angle_rmse_deg"].get<double>() + 1e-9);
   EXPECT_LT(rc["ik"]["ms_per_frame"].get<double>(), rg["ik"]["ms_per_frame"].get<double>());
   ASSERT_EQ(Muybridge("export '" + dir.string() + "' --format bvh").code, 0);
   EXPECT_TRUE(fs::exists(dir / "clip.bvh"));
@@ -232,7 +241,8 @@ TEST_F(EndToEnd, HelpAndVersion) {
   const CommandResult v = Muybridge("--version");
   EXPECT_EQ(v.code, 0);
   EXPECT_NE(v.out.find("muybridge"), std::string::npos);
-  for (const char* sub : {"demo", "synth", "calibrate", "track", "triangulate", "solve", "export", "report", "process"}) {
+  for (const char* sub : {"demo", "synth", "calibrate", "track", "triangulate", "solve", "export",
+                          "report", "process"}) {
     const CommandResult h = Muybridge(std::string(sub) + " --help");
     EXPECT_EQ(h.code, 0) << sub;
     EXPECT_GT(h.out.size(), 50u) << sub;
@@ -255,7 +265,8 @@ TEST_F(EndToEnd, TemporalTrackingIsTheDefault) {
   // Issue 4's tracking thresholds (the sum: 0.99 in the issue; measured 0.986 on this
   // 24-frame take, so 0.98 here).
   EXPECT_GE(r["tracking"]["detection_rate"].get<double>(), 0.95);
-  EXPECT_GE(r["tracking"]["detection_rate"].get<double>() + r["tracking"]["tracked_fraction"].get<double>(),
+  EXPECT_GE(r["tracking"]["detection_rate"].get<double>() +
+                r["tracking"]["tracked_fraction"].get<double>(),
             0.98);
   EXPECT_LE(r["tracking"]["corner_rmse_px"].get<double>(), 0.3);
   // In sync: every offset 0, and the sync section says so.
@@ -267,12 +278,17 @@ TEST_F(EndToEnd, TemporalTrackingIsTheDefault) {
   const fs::path dir = kRoot / "full-frame";
   std::error_code ec;
   fs::remove_all(dir, ec);
-  ASSERT_EQ(Muybridge("track '" + Take().string() + "' --full-frame --max-offset 0 --out '" + dir.string() + "'").code,
+  ASSERT_EQ(Muybridge("track '" + Take().string() + "' --full-frame --max-offset 0 --out '" +
+                      dir.string() + "'")
+                .code,
             0);
   EXPECT_EQ(ReadJson(dir / "stages" / "track.json")["mode"], "full-frame");
   // Full-frame detection finds at least as many views here (it tries every frame).
   EXPECT_GT(ReadJson(dir / "stages" / "track.json")["detections"].get<long>(), 24 * 6);
-  EXPECT_NE(Muybridge("track '" + Take().string() + "' --transfer gamma --out '" + dir.string() + "-x'").code, 0);
+  EXPECT_NE(
+      Muybridge("track '" + Take().string() + "' --transfer gamma --out '" + dir.string() + "-x'")
+          .code,
+      0);
 }
 
 // Cameras out of sync, simulated on a copy of the take: cam01's video starts 2 frames late
@@ -281,13 +297,15 @@ TEST_F(EndToEnd, TemporalTrackingIsTheDefault) {
 // numbers tracks2d.csv in the reference (cam00's) clock. Needs ffmpeg to re-cut the videos.
 TEST_F(EndToEnd, FrameOffsetsFoundExactly) {
   // scripts/install-deps.sh installs ffmpeg, so a missing one is a failure, not a skip.
-  ASSERT_EQ(std::system("ffmpeg -version >/dev/null 2>&1"), 0) << "ffmpeg not found (scripts/install-deps.sh)";
+  ASSERT_EQ(std::system("ffmpeg -version >/dev/null 2>&1"), 0)
+      << "ffmpeg not found (scripts/install-deps.sh)";
   const fs::path t = CopyTake("offsets");
   auto to_png = [&](const std::string& cam, int start) {
     const fs::path seq = t / "video" / cam;
     fs::create_directories(seq);
-    const std::string cmd = "ffmpeg -loglevel error -i '" + (t / "video" / (cam + ".mp4")).string() +
-                            "' -start_number " + std::to_string(start) + " -pix_fmt gray '" +
+    const std::string cmd = "ffmpeg -loglevel error -i '" +
+                            (t / "video" / (cam + ".mp4")).string() + "' -start_number " +
+                            std::to_string(start) + " -pix_fmt gray '" +
                             (seq / "%06d.png").string() + "'";
     ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
     fs::remove(t / "video" / (cam + ".mp4"));
@@ -302,7 +320,8 @@ TEST_F(EndToEnd, FrameOffsetsFoundExactly) {
   const fs::path dir = kRoot / "offsets-out";
   std::error_code ec;
   fs::remove_all(dir, ec);
-  const CommandResult tr = Muybridge("track '" + t.string() + "' --max-offset 4 --out '" + dir.string() + "'");
+  const CommandResult tr =
+      Muybridge("track '" + t.string() + "' --max-offset 4 --out '" + dir.string() + "'");
   ASSERT_EQ(tr.code, 0) << tr.err;
   const json off = ReadJson(dir / "offsets.json");
   EXPECT_EQ(off["cam00"], 0);
@@ -392,7 +411,8 @@ TEST_F(EndToEnd, TriangulateFillsShortGapsAndKeepsSingleViews) {
   }
   EXPECT_EQ(filled_gap, 3 * 4);  // 3 frames x 4 corners
   EXPECT_EQ(filled_elsewhere_bad, 0);
-  EXPECT_EQ(Slurp(dir / "single_view2d.csv").rfind("frame,camera,tag,corner,u,v,source,margin", 0), 0u);
+  EXPECT_EQ(Slurp(dir / "single_view2d.csv").rfind("frame,camera,tag,corner,u,v,source,margin", 0),
+            0u);
   EXPECT_EQ(Slurp(dir / "gaps.csv").rfind("tag,corner,first_frame,last_frame,length", 0), 0u);
   const json rec = ReadJson(dir / "stages" / "triangulate.json");
   EXPECT_GE(rec["filled_samples"].get<long>(), 12);
@@ -436,6 +456,136 @@ TEST_F(EndToEnd, SummaryHtmlEscapesReasons) {
   const std::string html = Slurp(out / "summary.html");
   EXPECT_EQ(html.find("escape<b>"), std::string::npos);
   EXPECT_NE(html.find("escape&lt;b&gt;"), std::string::npos);
+}
+
+// `inbetween` on the take's subject: the ankle keyed along a reachable path from the truth's
+// first pose, then a key out of reach; outputs, errors and the warning.
+TEST_F(EndToEnd, InbetweenFollowsAKeyedAnklePath) {
+  auto split = [](const std::string& line) {
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
+    return cells;
+  };
+  auto lines = [](const std::string& text) {
+    std::vector<std::string> out;
+    std::stringstream ss(text);
+    for (std::string l; std::getline(ss, l);)
+      if (!l.empty()) out.push_back(l);
+    return out;
+  };
+  // The initial pose: truth frame 0 (motion.csv: metres and degrees, as the keys' "pose").
+  const auto motion = lines(Slurp(Take() / "truth" / "motion.csv"));
+  ASSERT_GE(motion.size(), 2u);
+  const auto names = split(motion[0]), values = split(motion[1]);
+  json pose = json::object();
+  for (size_t i = 2; i < names.size(); ++i) pose[names[i]] = std::stod(values[i]);
+  std::map<std::string, std::array<double, 3>> joint;  // frame 0's joint centres
+  for (const auto& l : lines(Slurp(Take() / "truth" / "joints3d.csv"))) {
+    const auto c = split(l);
+    if (c.size() == 5 && c[0] == "0")
+      joint[c[1]] = {std::stod(c[2]), std::stod(c[3]), std::stod(c[4])};
+  }
+  ASSERT_TRUE(joint.count("hip") && joint.count("ankle"));
+  const auto& hip = joint["hip"];
+  const auto& p0 = joint["ankle"];
+  // Points between the hip and the ankle (closer to the hip: within reach), shifted 8 cm.
+  auto towards = [&](double f, double dx, double dz) {
+    return json::array({hip[0] + f * (p0[0] - hip[0]) + dx, hip[1] + f * (p0[1] - hip[1]),
+                        hip[2] + f * (p0[2] - hip[2]) + dz});
+  };
+  json keys = {{"schema", "muybridge.keys/1"},
+               {"fps", 60},
+               {"pose", pose},
+               {"effectors",
+                {{{"joint", "ankle"},
+                  {"keys",
+                   {{{"t", 0.0}, {"position", {p0[0], p0[1], p0[2]}}},
+                    {{"t", 0.25}, {"position", towards(0.8, 0.0, 0.08)}},
+                    {{"t", 0.5}, {"position", towards(0.85, 0.03, -0.05)}}}}}}}};
+  const fs::path dir = kRoot / "inbetween";
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+  fs::create_directories(dir);
+  std::ofstream(dir / "keys.json") << keys.dump(2);
+  const fs::path out = dir / "out";
+  const CommandResult r =
+      Muybridge("inbetween '" + (Take() / "subject.json").string() + "' '" +
+                (dir / "keys.json").string() + "' --out '" + out.string() + "'");
+  ASSERT_EQ(r.code, 0) << r.out << r.err;
+  EXPECT_EQ(r.out.find("warning"), std::string::npos) << r.out;
+  for (const char* f :
+       {"motion.csv", "clip.glb", "effectors.csv", "inbetween.json", "subject.json"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  EXPECT_GT(fs::file_size(out / "clip.glb"), 1000u);
+  EXPECT_FALSE(HasTemporaries(out));
+  const auto m = lines(Slurp(out / "motion.csv"));
+  ASSERT_EQ(m.size(), 32u);    // header + frames 0..30
+  EXPECT_EQ(m[0], motion[0]);  // the subject's DOF columns, as truth/motion.csv
+  const auto e = lines(Slurp(out / "effectors.csv"));
+  ASSERT_EQ(e.size(), 32u);
+  const auto header = split(e[0]);
+  const size_t err_col = std::find(header.begin(), header.end(), "error_mm") - header.begin();
+  ASSERT_LT(err_col, header.size());
+  for (size_t i = 1; i < e.size(); ++i) EXPECT_LE(std::stod(split(e[i])[err_col]), 1.0) << e[i];
+  const json summary = ReadJson(out / "inbetween.json");
+  EXPECT_LE(summary["max_error_mm"].get<double>(), 1.0);
+  EXPECT_TRUE(summary["effectors"][0]["unreachable"].empty());
+
+  // A key 1.2 m below the hip, out of the leg's reach (0.87 m): exit 0, a warning naming the
+  // frames, the interval in inbetween.json.
+  keys["effectors"][0]["keys"][1]["position"] = {hip[0], hip[1] - 1.2, hip[2]};
+  std::ofstream(dir / "far.json") << keys.dump(2);
+  const fs::path far_out = dir / "far";
+  const CommandResult f =
+      Muybridge("inbetween '" + Take().string() + "' '" + (dir / "far.json").string() +
+                "' --out '" + far_out.string() + "'");
+  ASSERT_EQ(f.code, 0) << f.out << f.err;
+  EXPECT_NE(f.out.find("warning: effector 0 (ankle) cannot reach its path at frames"),
+            std::string::npos)
+      << f.out;
+  const json far = ReadJson(far_out / "inbetween.json");
+  ASSERT_EQ(far["effectors"][0]["unreachable"].size(), 1u);
+  const json& u = far["effectors"][0]["unreachable"][0];
+  EXPECT_LT(u["first_frame"].get<int>(), 15);
+  EXPECT_GT(u["last_frame"].get<int>(), 15);
+  // The spline may dip a little past the key; the stretched leg is 0.87 m from the hip.
+  EXPECT_NEAR(u["max_error_mm"].get<double>(), 1200 - 870, 15.0);
+
+  // Bad input: a one-line error naming the keys file, exit 1, no output.
+  std::ofstream(dir / "bad.json")
+      << R"({"schema": "muybridge.keys/1", "effectors": [{"joint": "wing",
+    "keys": [{"t": 0, "position": [0, 0, 0]}, {"t": 1, "position": [0, 0, 0]}]}]})";
+  const fs::path bad_out = dir / "bad";
+  const CommandResult b =
+      Muybridge("inbetween '" + (Take() / "subject.json").string() + "' '" +
+                (dir / "bad.json").string() + "' --out '" + bad_out.string() + "'");
+  EXPECT_EQ(b.code, 1);
+  EXPECT_EQ(CountLines(b.err), 1) << b.err;
+  EXPECT_NE(b.err.find("bad.json"), std::string::npos) << b.err;
+  EXPECT_NE(b.err.find("unknown joint 'wing'"), std::string::npos) << b.err;
+  EXPECT_FALSE(fs::exists(bad_out / "motion.csv"));
+}
+
+// A take whose subject.json template is 15 % longer in every segment than the subject
+// filmed: the template fits almost no frame, so `process` says so and solves again with the
+// subject calibrated from the take, which solves every frame.
+TEST_F(EndToEnd, ProcessCalibratesASubjectTheTemplateDoesNotFit) {
+  const fs::path t = CopyTake("longer-template");
+  json subject = ReadJson(t / "subject.json");
+  for (auto& j : subject["joints"])
+    if (j.contains("offset"))
+      for (auto& x : j["offset"]) x = x.get<double>() * 1.15;
+  std::ofstream(t / "subject.json", std::ios::trunc) << subject.dump(2);
+  const fs::path out = kRoot / "longer-template-out";
+  std::error_code ec;
+  fs::remove_all(out, ec);
+  const CommandResult p = Muybridge("process '" + t.string() + "' --out '" + out.string() + "'");
+  ASSERT_EQ(p.code, 0) << p.out << p.err;
+  EXPECT_NE(p.out.find("calibrating the subject"), std::string::npos) << p.out;
+  const json r = ReadJson(out / "longer-template" / "report.json");
+  EXPECT_EQ(r["ik"]["subject"], "calibrate");
+  EXPECT_GE(r["ik"]["solved_fraction"].get<double>(), 0.99);
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 #include "pipeline.h"
 
+#include <algorithm>
 #include <chrono>
 #include <map>
 #include <set>
@@ -12,6 +13,7 @@
 #include "muybridge/ik/smoothing.h"
 #include "muybridge/ik/solver.h"
 #include "muybridge/retarget/export.h"
+#include "muybridge/tracking/guided.h"
 #include "muybridge/tracking/offsets.h"
 #include "muybridge/tracking/tracks.h"
 #include "muybridge/tracking/trajectories.h"
@@ -54,6 +56,10 @@ bool TrackStageOptions::IsValid(std::string* error) const {
     *error = "--threads must be at least 1";
     return false;
   }
+  if (guided_rounds < 0 || guided_rounds > 10) {
+    *error = "guided_rounds must be 0..10";
+    return false;
+  }
   if (max_offset < 0 || max_offset > 1000) {
     *error = "--max-offset must be 0..1000 frames";
     return false;
@@ -79,7 +85,8 @@ void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOpt
   const fs::path rig_path = cameras_json.empty() ? take.cameras_path() : cameras_json;
   std::error_code ec;
   if (!fs::exists(rig_path, ec))
-    throw Error(rig_path, "not found (calibrate the rig from calib/ first: 'muybridge calibrate TAKE')");
+    throw Error(rig_path,
+                "not found (calibrate the rig from calib/ first: 'muybridge calibrate TAKE')");
   const Rig rig = ReadRig(rig_path);
   CheckRigMatchesTake(rig, take, rig_path);
   const fs::path video_dir = take.dir / "video";
@@ -95,8 +102,9 @@ void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOpt
     cv::Mat first;
     if (!src.Next(&first)) throw Error(src.path(), "no frames");
     if (first.cols != rig.cameras[ci].width || first.rows != rig.cameras[ci].height)
-      throw Error(src.path(), "frames are " + std::to_string(first.cols) + "x" + std::to_string(first.rows) +
-                                  ", cameras.json says " + std::to_string(rig.cameras[ci].width) + "x" +
+      throw Error(src.path(), "frames are " + std::to_string(first.cols) + "x" +
+                                  std::to_string(first.rows) + ", cameras.json says " +
+                                  std::to_string(rig.cameras[ci].width) + "x" +
                                   std::to_string(rig.cameras[ci].height));
   }
 
@@ -135,6 +143,20 @@ void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOpt
   }
   const double sync_s = Seconds(t_sync);
 
+  // Views some cameras missed, looked for where the others place the tag.
+  tracking::GuidedSummary guided;
+  if (!options.full_frame && options.guided_rounds > 0) {
+    tracking::GuidedOptions gopt;
+    gopt.rounds = options.guided_rounds;
+    obs = tracking::GuidedDetect(rig, video_dir, take.cameras, obs, offsets, topt, gopt, &guided);
+    if (num_frames > 0) {
+      obs.erase(
+          std::remove_if(obs.begin(), obs.end(),
+                         [&](const tracking::Observation2d& o) { return o.frame >= num_frames; }),
+          obs.end());
+    }
+  }
+
   // All inputs are good: write the self-contained results folder.
   fs::create_directories(dir / "inputs", ec);
   if (ec) throw Error(dir / "inputs", "cannot create folder: " + ec.message());
@@ -170,6 +192,16 @@ void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOpt
                     {"rejected_geometry", summary.rejected_geometry},
                     {"full_frame_passes", summary.full_frame_passes},
                     {"roi_passes", summary.roi_passes},
+                    {"verified", summary.verified},
+                    {"verified_flowed", summary.verified_flowed},
+                    {"guided",
+                     {{"rounds", options.guided_rounds},
+                      {"requests", guided.requests},
+                      {"found", guided.found},
+                      {"replaced_tracked", guided.replaced_tracked},
+                      {"decode_s", guided.decode_s},
+                      {"search_s", guided.search_s},
+                      {"wall_s", guided.wall_s}}},
                     {"frames", summary.frames},
                     {"threads", options.threads},
                     {"transfer", options.transfer},
@@ -191,6 +223,12 @@ void RunTriangulate(const fs::path& dir, const TriangulateStageOptions& options)
   tracking::TriangulationOptions opt;
   tracking::TriangulationSummary summary;
   auto markers = tracking::Triangulate(rig, obs, opt, &summary);
+  // Each tag's corners checked against its square (the edges of subject.json).
+  std::map<int, double> edges;
+  for (const auto& m : ik::ReadSubject(dir / "inputs" / "subject.json").markers)
+    edges[m.tag_id] = m.size;
+  tracking::SquareCheckSummary square;
+  tracking::DropOffSquareCorners(&markers, edges, tracking::SquareCheckOptions{}, &square);
   // Short gaps filled (filled = 1), long ones listed in gaps.csv.
   tracking::GapFillOptions gopt;
   gopt.max_gap_frames = options.max_gap_frames;
@@ -213,6 +251,7 @@ void RunTriangulate(const fs::path& dir, const TriangulateStageOptions& options)
                     {"points", summary.points},
                     {"dropped", summary.dropped},
                     {"outlier_views", summary.outlier_views},
+                    {"off_square_dropped", square.dropped},
                     {"single_view", summary.single_view},
                     {"single_view_rows", static_cast<long>(single.size())},
                     {"max_gap_frames", options.max_gap_frames},
@@ -245,7 +284,8 @@ bool SolveStageOptions::IsValid(std::string* error) const {
 
 fs::path SolvedSubjectPath(const fs::path& dir) {
   std::error_code ec;
-  return fs::exists(dir / "subject.json", ec) ? dir / "subject.json" : dir / "inputs" / "subject.json";
+  return fs::exists(dir / "subject.json", ec) ? dir / "subject.json"
+                                              : dir / "inputs" / "subject.json";
 }
 
 void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
@@ -303,8 +343,8 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   res << "frame,status,iterations,cost,rms_mm,max_mm\n";
   for (const auto& r : results) {
     res << r.frame << ',' << (r.flagged ? "flagged" : "solved") << ',' << r.iterations << ','
-        << FormatDouble(r.cost) << ',' << FormatDouble(r.rms_m * 1000) << ',' << FormatDouble(r.max_m * 1000)
-        << '\n';
+        << FormatDouble(r.cost) << ',' << FormatDouble(r.rms_m * 1000) << ','
+        << FormatDouble(r.max_m * 1000) << '\n';
     if (r.flagged) continue;
     motion.frames.push_back(r.frame);
     motion.poses.push_back(r.pose);
@@ -355,7 +395,9 @@ void RunExport(const fs::path& dir, const std::string& format) {
   } else {
     throw Error("export: --format must be glb, gltf or bvh");
   }
-  WriteStageRecord(dir, "export", {{"wall_s", Seconds(t0)}, {"format", format}, {"file", out.filename().string()}});
+  WriteStageRecord(
+      dir, "export",
+      {{"wall_s", Seconds(t0)}, {"format", format}, {"file", out.filename().string()}});
 }
 
 std::vector<fs::path> FindTakes(const std::vector<fs::path>& inputs) {

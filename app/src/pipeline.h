@@ -26,6 +26,12 @@ struct TrackStageOptions {
   // Temporal tracking: a full-frame detection pass at least every this many frames (tags
   // entering a view are found by these passes).
   int full_frame_every = 4;
+  // Temporal tracking: rounds of multi-view guided detection after the frame offsets
+  // (tracking/guided.h: a tag triangulated from the cameras that found it is projected into
+  // those that did not and read there by its known code; 0: off). Measured on the horse ring
+  // (/tmp/lh: 8 cameras, 30 frames, realistic): detection_rate 0.921 -> 0.952, corner_rmse_px
+  // 0.229 -> 0.247, 1.6 s more of 11.6 s; standard line take 0.897 -> 0.923.
+  int guided_rounds = 2;
   // Per-camera constant frame offsets searched within -max_offset..max_offset frames of the
   // reference camera (0: cameras taken as in sync). Written to DIR/offsets.json.
   int max_offset = 6;

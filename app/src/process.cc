@@ -35,12 +35,23 @@ std::string HtmlEscape(const std::string& s) {
   std::string o;
   for (char c : s) {
     switch (c) {
-      case '<': o += "&lt;"; break;
-      case '>': o += "&gt;"; break;
-      case '&': o += "&amp;"; break;
-      case '"': o += "&quot;"; break;
-      case '\'': o += "&#39;"; break;
-      default: o += c;
+      case '<':
+        o += "&lt;";
+        break;
+      case '>':
+        o += "&gt;";
+        break;
+      case '&':
+        o += "&amp;";
+        break;
+      case '"':
+        o += "&quot;";
+        break;
+      case '\'':
+        o += "&#39;";
+        break;
+      default:
+        o += c;
     }
   }
   return o;
@@ -52,13 +63,15 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
   std::set<std::string> names;
   for (const auto& t : takes)
     if (!names.insert(fs::absolute(t).lexically_normal().filename().string()).second)
-      throw Error(t, "two takes share the name '" + t.filename().string() + "'; their outputs would collide");
+      throw Error(t, "two takes share the name '" + t.filename().string() +
+                         "'; their outputs would collide");
   std::error_code ec;
   fs::create_directories(options.out, ec);
   if (ec) throw Error(options.out, "cannot create folder: " + ec.message());
 
   const int jobs = std::max(1, std::min<int>(options.jobs, static_cast<int>(takes.size())));
-  const int threads_per_take = std::max(1, static_cast<int>(std::thread::hardware_concurrency()) / jobs);
+  const int threads_per_take =
+      std::max(1, static_cast<int>(std::thread::hardware_concurrency()) / jobs);
   std::vector<TakeOutcome> outcomes(takes.size());
   std::mutex print_mutex;
   std::atomic<size_t> next{0};
@@ -73,7 +86,8 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
       TakeOutcome& out = outcomes[i];
       out.name = take.filename().string();
       const fs::path dir = options.out / out.name;
-      const std::string tag = "[" + std::to_string(i + 1) + "/" + std::to_string(takes.size()) + "] " + out.name;
+      const std::string tag =
+          "[" + std::to_string(i + 1) + "/" + std::to_string(takes.size()) + "] " + out.name;
       std::string stage = "track";
       try {
         TrackStageOptions topt;
@@ -83,7 +97,8 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
         if (!fs::exists(take / "cameras.json", fec)) {
           // No rig: calibrate from calib/ into the results (the take is never changed).
           if (!fs::exists(take / "calib" / "board.json", fec))
-            throw Error(take / "cameras.json", "not found, and there is no calib/board.json to calibrate from");
+            throw Error(take / "cameras.json",
+                        "not found, and there is no calib/board.json to calibrate from");
           stage = "calibrate";
           say(tag + ": calibrate");
           cameras_json = dir / "inputs" / "cameras.json";
@@ -102,6 +117,20 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
         stage = "solve";
         say(tag + ": solve");
         RunSolve(dir, SolveStageOptions{});
+        {
+          // A subject that the template fits in under 90 % of the frames differs from it (a
+          // real subject is not the template): estimate its lengths and marker placements
+          // from the take and solve again with them (solve --subject calibrate).
+          const json rec = ReadStageRecord(dir, "solve");
+          const int frames = rec.value("frames", 0), solved = rec.value("solved", 0);
+          if (frames > 0 && solved < 0.9 * frames) {
+            say(tag + ": solve: the template subject fits " + std::to_string(solved) + " of " +
+                std::to_string(frames) + " frames; calibrating the subject");
+            SolveStageOptions calibrated;
+            calibrated.subject = "calibrate";
+            RunSolve(dir, calibrated);
+          }
+        }
         stage = "export";
         say(tag + ": export");
         RunExport(dir, "glb");
@@ -135,8 +164,10 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
   for (const auto& [k, v] : header) csv << ',' << k;
   csv << '\n';
   html << "<!doctype html><html><head><meta charset='utf-8'><title>muybridge summary</title><style>"
-          "body{font:14px sans-serif;margin:2em}table{border-collapse:collapse}td,th{border:1px solid #ccc;"
-          "padding:2px 8px}.failed{background:#fdd}</style></head><body><h1>muybridge summary</h1><table><tr>"
+          "body{font:14px sans-serif;margin:2em}table{border-collapse:collapse}td,th{border:1px "
+          "solid #ccc;"
+          "padding:2px 8px}.failed{background:#fdd}</style></head><body><h1>muybridge "
+          "summary</h1><table><tr>"
           "<th>take</th><th>status</th><th>reason</th>";
   for (const auto& [k, v] : header) html << "<th>" << HtmlEscape(k) << "</th>";
   html << "</tr>";

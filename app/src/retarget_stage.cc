@@ -12,7 +12,6 @@
 #include "muybridge/retarget/retarget.h"
 #include "muybridge/retarget/target.h"
 #include "pipeline.h"
-#include "pipeline.h"
 
 namespace muybridge::app {
 
@@ -102,6 +101,7 @@ json RunRetarget(const fs::path& dir, const RetargetStageOptions& options) {
        summary.joint_limit_violations ? json(*summary.joint_limit_violations) : json(nullptr)},
       {"foot_skate_unplanted_mm", summary.foot_skate_unplanted_mm},
       {"max_plant_error_mm", summary.max_plant_error_mm},
+      {"ground_offset_m", summary.ground_offset_m},
       {"source_ground_velocity",
        {summary.source_ground_velocity.x(), summary.source_ground_velocity.y(),
         summary.source_ground_velocity.z()}},

@@ -18,8 +18,12 @@ std::vector<ik::FrameObservations> ReadMarkerFrames(const fs::path& markers3d_cs
   for (const auto& m : tracking::ReadMarkers3dCsv(markers3d_csv)) {
     if (m.frame < 0 || m.frame >= frames) continue;
     const int mi = subject.FindMarker(m.tag);
-    if (mi < 0 || m.corner < 0 || m.corner > 3) continue;
-    per_frame[m.frame].markers.push_back({mi, m.corner, m.x, m.filled ? 0.5 : 1.0});
+    // Gap-filled samples (a cubic through the samples around the gap) are left out of the
+    // fit: at weight 0.5 they cost the horse ring 0.145° -> 0.21° (0.1: 0.164°); the
+    // minimal-motion term and the interpolation of unobserved joints carry a segment
+    // through its gaps.
+    if (mi < 0 || m.corner < 0 || m.corner > 3 || m.filled) continue;
+    per_frame[m.frame].markers.push_back({mi, m.corner, m.x, 1.0});
   }
   return per_frame;
 }
