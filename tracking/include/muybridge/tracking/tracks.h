@@ -243,9 +243,9 @@ std::vector<Marker3d> Triangulate(const Rig& rig, const std::vector<Observation2
 // than max(min_tolerance_m, tolerance_fraction · edge) is dropped, the worst first, until
 // the rest agree; two corners that disagree are both dropped (neither can be told right).
 // A view that is off along the other camera's epipolar line passes the reprojection test
-// but not this one. On the realistic horse ring demo take (8 cameras; 2 views for 45 % of
-// the samples) marker RMSE over the triangulated samples was 2.96 mm unchecked, 2.01 mm at
-// a tolerance of 10 % of the edge and 1.71 mm at 5 % (dropping 2.3 % of the samples).
+// but not this one. On realistic horse ring takes (8 cameras; 2 views for 45 % of the
+// samples): marker RMSE 2.96 mm unchecked and 1.70 mm at a tolerance of 10 % of the edge on
+// one; 2.01 mm at 10 % and 1.71 mm at 5 % (2.3 % of the samples dropped) on the demo's.
 struct SquareCheckOptions {
   double tolerance_fraction = 0.05;  // of the tag's edge
   double min_tolerance_m = 0.003;
