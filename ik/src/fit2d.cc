@@ -45,12 +45,9 @@ struct ReprojectionFunctor {
   std::vector<double> sqrt_weights;
   template <typename T>
   bool operator()(T const* const* p, T* r) const {
-    Mat3<T> R = LinkRotation<T>(chain[0], p[1]);
-    Vec3<T> t(p[0][0], p[0][1], p[0][2]);
-    for (size_t k = 1; k < chain.size(); ++k) {
-      t = t + R * chain[k].offset.cast<T>();
-      R = R * LinkRotation<T>(chain[k], p[k + 1]);
-    }
+    Mat3<T> R;
+    Vec3<T> t;
+    ChainWorldFromSegment<T>(chain, p, nullptr, &R, &t);
     for (size_t c = 0; c < corners.size(); ++c) {
       const Vec3<T> x = R * corners[c].cast<T>() + t;
       Eigen::Matrix<T, 2, 1> uv;

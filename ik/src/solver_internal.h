@@ -155,6 +155,21 @@ class MarkerCost : public ceres::CostFunction {
   std::vector<double> sqrt_weights_;
 };
 
+// world_from_segment (R, t) of a chain's last link from its parameter blocks [root
+// translation, then each link's block], as the autodiff residual functors read them.
+// offset_scales[k] (when not null) scales link k's offset (subject calibration).
+template <typename T>
+void ChainWorldFromSegment(const std::vector<ChainLink>& chain, T const* const* p,
+                           T const* const* offset_scales, Mat3<T>* R, Vec3<T>* t) {
+  *R = LinkRotation<T>(chain[0], p[1]);
+  *t = Vec3<T>(p[0][0], p[0][1], p[0][2]);
+  for (size_t k = 1; k < chain.size(); ++k) {
+    const Vec3<T> offset = chain[k].offset.cast<T>();
+    *t = *t + *R * (offset_scales ? Vec3<T>(offset * offset_scales[k][0]) : offset);
+    *R = *R * LinkRotation<T>(chain[k], p[k + 1]);
+  }
+}
+
 // The same residual by automatic differentiation (ceres::DynamicAutoDiffCostFunction), for
 // comparison in tests and benchmarks. `functor` (when not null) receives the functor, owned by
 // the cost function, so that its observations can be changed.
@@ -165,12 +180,9 @@ struct MarkerResidualFunctor {
   std::vector<double> sqrt_weights;
   template <typename T>
   bool operator()(T const* const* p, T* r) const {
-    Mat3<T> R = LinkRotation<T>(chain[0], p[1]);
-    Vec3<T> t(p[0][0], p[0][1], p[0][2]);
-    for (size_t k = 1; k < chain.size(); ++k) {
-      t = t + R * chain[k].offset.cast<T>();
-      R = R * LinkRotation<T>(chain[k], p[k + 1]);
-    }
+    Mat3<T> R;
+    Vec3<T> t;
+    ChainWorldFromSegment<T>(chain, p, nullptr, &R, &t);
     for (size_t c = 0; c < corners.size(); ++c) {
       const Vec3<T> x = R * corners[c].cast<T>() + t;
       for (int a = 0; a < 3; ++a) r[3 * c + a] = sqrt_weights[c] * (x[a] - observed[c][a]);

@@ -62,13 +62,9 @@ struct CalibrationFunctor {
   template <typename T>
   bool operator()(T const* const* p, T* r) const {
     const size_t n = chain.size();
-    Mat3<T> R = LinkRotation<T>(chain[0], p[1]);
-    Vec3<T> t(p[0][0], p[0][1], p[0][2]);
-    for (size_t k = 1; k < n; ++k) {
-      const T scale = p[n + k][0];
-      t = t + R * (chain[k].offset.cast<T>() * scale);
-      R = R * LinkRotation<T>(chain[k], p[k + 1]);
-    }
+    Mat3<T> R;
+    Vec3<T> t;
+    ChainWorldFromSegment<T>(chain, p, p + n, &R, &t);  // scale blocks p[n + k]
     const T* pos = p[2 * n + 0];
     const Eigen::Map<const Eigen::Quaternion<T>> q(p[2 * n + 1]);
     const Vec3<T> position(pos[0], pos[1], pos[2]);

@@ -3,10 +3,8 @@
 // Exits non-zero unless the file has at least one animation, a SkinnedMesh with a Skeleton,
 // and bone world transforms that change over the clip; prints how many bones moved and by
 // how much, and how far the skinned mesh's vertices moved.
-import fs from 'node:fs';
-import path from 'node:path';
 import * as THREE from 'three';
-import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { loadGltf } from './load.mjs';
 
 // A bone "moved" when its world position changed by more than 0.1 mm or its world
 // orientation by more than 0.01 degrees between any sample and the first.
@@ -27,11 +25,7 @@ if (!file || process.argv.length > 3) {
 
 let gltf;
 try {
-  const bytes = fs.readFileSync(file);
-  const arrayBuffer = bytes.buffer.slice(bytes.byteOffset, bytes.byteOffset + bytes.byteLength);
-  // Our files hold no textures, so the loader needs no DOM (no image decoding happens).
-  gltf = await new Promise((resolve, reject) =>
-    new GLTFLoader().parse(arrayBuffer, path.dirname(path.resolve(file)) + '/', resolve, reject));
+  gltf = await loadGltf(file);
 } catch (e) {
   fail(`${file}: GLTFLoader failed: ${e && e.message ? e.message : e}`);
 }

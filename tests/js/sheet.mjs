@@ -14,9 +14,8 @@
 // load, has no skinned, animated mesh, the mesh does not move, or it floats above or sinks
 // into the ground (below).
 import fs from 'node:fs';
-import path from 'node:path';
 import * as THREE from 'three';
-import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { loadGltf } from './load.mjs';
 
 function fail(message) {
   console.error(`sheet.mjs: ${message}`);
@@ -49,10 +48,7 @@ globalThis.createImageBitmap = async () => ({ width: 1, height: 1, close() {} })
 
 let gltf;
 try {
-  const bytes = fs.readFileSync(file);
-  const arrayBuffer = bytes.buffer.slice(bytes.byteOffset, bytes.byteOffset + bytes.byteLength);
-  gltf = await new Promise((resolve, reject) =>
-    new GLTFLoader().parse(arrayBuffer, path.dirname(path.resolve(file)) + '/', resolve, reject));
+  gltf = await loadGltf(file);
 } catch (e) {
   fail(`${file}: GLTFLoader failed: ${e && e.message ? e.message : e}`);
 }
