@@ -106,13 +106,12 @@ Figures Score(const std::vector<Observation2d>& obs, const std::map<ViewKey, Tru
 
 void PrintRun(const char* name, const TrackSummary& s, double cpu_s) {
   std::printf(
-      "%-18s wall %6.3f s  thread CPU %6.3f s  detect %6.3f s  decode %6.3f s  detections %5ld  "
-      "tracked %4ld  backfilled %4ld  verified %4ld (%ld flowed)  full passes %4ld  crop passes "
-      "%5ld  "
-      "rejected %ld + %ld geometry\n",
-      name, s.timing.wall_s, cpu_s, s.timing.detect_s, s.timing.decode_s, s.detections, s.tracked,
-      s.backfilled, s.verified, s.verified_flowed, s.full_frame_passes, s.roi_passes, s.rejected,
-      s.rejected_geometry);
+      "%-18s wall %6.3f s  thread CPU %6.3f s  detect %6.3f s (CPU %6.3f s)  decode %6.3f s  "
+      "detections %5ld  tracked %4ld  backfilled %4ld  verified %4ld (%ld flowed)  full passes "
+      "%4ld  crop passes %5ld  rejected %ld + %ld geometry\n",
+      name, s.timing.wall_s, cpu_s, s.timing.detect_s, s.timing.detect_cpu_s, s.timing.decode_s,
+      s.detections, s.tracked, s.backfilled, s.verified, s.verified_flowed, s.full_frame_passes,
+      s.roi_passes, s.rejected, s.rejected_geometry);
   if (s.full_frame_passes + s.roi_passes > 0) {
     std::printf("%-18s of detect: full-frame %.3f s, crops %.3f s, flow %.3f s\n", "",
                 s.timing.full_frame_s, s.timing.roi_s, s.timing.flow_s);
@@ -159,6 +158,8 @@ int main(int argc, char** argv) {
   app.add_option("--seed", seed, "seed of the simulated offsets");
   TemporalOptions topt;
   app.add_option("--full-scale", topt.full_frame_scale, "temporal: full-frame passes' scale");
+  app.add_option("--full-decimate", topt.full_frame_decimate,
+                 "temporal: full-frame passes' quad_decimate (0: the detector's)");
   app.add_option("--roi-scale", topt.roi_scale, "temporal: scale of crops around small tags");
   app.add_option("--scale-below", topt.roi_scale_below_px,
                  "temporal: small = shortest edge below (px)");
@@ -174,6 +175,13 @@ int main(int argc, char** argv) {
   app.add_option("--verify-search", topt.verify_search_px, "temporal: FitKnownTag search (px)");
   app.add_option("--verify-flowed", topt.verify_flowed,
                  "temporal: FitKnownTag from flowed corners");
+  app.add_option("--max-flow", topt.max_flow_frames,
+                 "temporal: consecutive frames a tag may be followed by flow");
+  app.add_option("--flow-shape", topt.flow_max_shape_change,
+                 "temporal: largest relative shape change of a flowed quad (0: no check)");
+  app.add_option("--crops", topt.crop_search, "temporal: the detector in crops");
+  app.add_option("--flow-first", topt.flow_before_crops,
+                 "temporal: read flowed corners before the detector's crops");
   app.add_option("--subject-other", topt.subject_other_encoding,
                  "temporal: subject region on the other encoding too");
   GuidedOptions gopt;
@@ -188,8 +196,9 @@ int main(int argc, char** argv) {
   app.add_option("--guided-search", gopt.search_px, "guided: FitKnownTag search (px)");
   app.add_option("--lost-widen", topt.lost_search_widen, "temporal: lost search widening");
   bool temporal_only = false, fit_edges = true;
-  int repeat = 3;
-  app.add_option("--repeat", repeat, "runs of each configuration (the fastest counts)");
+  int repeat = 1;
+  app.add_option("--repeat", repeat,
+                 "runs of each configuration (the fastest counts; times are thread CPU too)");
   app.add_option("--fit-edges", fit_edges, "fit edges in linear light (runs 2 and 3)");
   app.add_flag("--temporal-only", temporal_only, "skip the full-frame runs (tuning)");
   std::string write_dir;
@@ -233,6 +242,7 @@ int main(int argc, char** argv) {
         s->timing.flow_s = best.flow_s;
       }
       s->timing.decode_s = std::min(best.decode_s, one.timing.decode_s);
+      s->timing.detect_cpu_s = std::min(best.detect_cpu_s, one.timing.detect_cpu_s);
       *cpu_s = *cpu_s > 0 ? std::min(*cpu_s, cpu) : cpu;
       return obs;
     };
@@ -268,9 +278,9 @@ int main(int argc, char** argv) {
       guided_cpu = thread_cpu_s() - c0;
       std::printf(
           "guided             wall %6.3f s  thread CPU %6.3f s  decode %6.3f s  search %6.3f s"
-          "  requests %ld  found %ld  (%ld were tracked)\n",
-          guided_s.wall_s, guided_cpu, guided_s.decode_s, guided_s.search_s, guided_s.requests,
-          guided_s.found, guided_s.replaced_tracked);
+          " (CPU %6.3f s)  requests %ld  found %ld  (%ld were tracked)\n",
+          guided_s.wall_s, guided_cpu, guided_s.decode_s, guided_s.search_s, guided_s.search_cpu_s,
+          guided_s.requests, guided_s.found, guided_s.replaced_tracked);
     }
 
     if (!write_dir.empty()) {
@@ -312,14 +322,34 @@ int main(int argc, char** argv) {
           {"full-frame+opts", &full_filtered},
           {"temporal+opts", &tracked},
           {"temporal+guided", &guided}};
+      std::map<std::string, double> rate;
       for (const auto& [name, obs] : runs) {
         if (obs->empty() && (temporal_only || obs == &guided)) continue;
         const Figures f = Score(*obs, truth);
+        rate[name] = f.detection_rate;
         std::printf(
             "%-18s detection_rate %.4f  tracked_fraction %.4f  sum %.4f  corner_rmse_px %.4f  "
             "tracked corners %.3f px  (%ld visible views)\n",
             name, f.detection_rate, f.tracked_fraction, f.detection_rate + f.tracked_fraction,
             f.corner_rmse_px, f.tracked_rmse_px, f.visible);
+      }
+      if (!temporal_only) {
+        // The acceptance figure: detection CPU time (decoding excluded: both decode every
+        // frame) of tracking-assisted detection, guided detection included, against the
+        // cheaper full-frame run; its detection_rate against the better full-frame run.
+        const double full_cpu_s =
+            std::min(full_s.timing.detect_cpu_s, filtered_s.timing.detect_cpu_s);
+        const double assisted_cpu_s = temporal_s.timing.detect_cpu_s + guided_s.search_cpu_s;
+        const double full_rate = std::max(rate["full-frame"], rate["full-frame+opts"]);
+        const double assisted_rate =
+            rate.count("temporal+guided") ? rate["temporal+guided"] : rate["temporal+opts"];
+        std::printf(
+            "ACCEPTANCE detection CPU: full-frame %.3f s, tracking-assisted %.3f s (temporal "
+            "%.3f + guided %.3f): %.2fx faster; detection_rate full-frame %.4f, "
+            "tracking-assisted %.4f (%s)\n",
+            full_cpu_s, assisted_cpu_s, temporal_s.timing.detect_cpu_s, guided_s.search_cpu_s,
+            full_cpu_s / assisted_cpu_s, full_rate, assisted_rate,
+            assisted_rate >= full_rate ? "no loss" : "LOSS");
       }
     }
 

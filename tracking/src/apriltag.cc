@@ -141,7 +141,8 @@ std::vector<TagDetection> AprilTagDetector::Detect(const cv::Mat& grey) const {
 }
 
 std::vector<TagDetection> AprilTagDetector::DetectScaled(const cv::Mat& grey, double scale,
-                                                         bool other_encoding) const {
+                                                         bool other_encoding,
+                                                         double quad_decimate) const {
   if (grey.empty()) return {};
   if (grey.type() != CV_8UC1) throw Error("apriltag: Detect needs an 8-bit one-channel image");
   if (!(scale >= 0.25 && scale <= 8))
@@ -158,6 +159,10 @@ std::vector<TagDetection> AprilTagDetector::DetectScaled(const cv::Mat& grey, do
   }
   image_u8_t view{input->cols, input->rows, static_cast<int32_t>(input->step[0]),
                   const_cast<uint8_t*>(input->ptr<uint8_t>(0))};
+  if (quad_decimate > 0 && !(quad_decimate >= 1 && quad_decimate <= 8))
+    throw Error("apriltag: DetectScaled needs a quad_decimate in [1, 8] (or 0)");
+  impl_->detector->quad_decimate =
+      static_cast<float>(quad_decimate > 0 ? quad_decimate : o.quad_decimate);
   zarray_t* found = apriltag_detector_detect(impl_->detector, &view);
   // cv::resize puts the centre of scaled pixel x at grey pixel (x + 0.5) / scale - 0.5 (for
   // INTER_AREA at integer factors too).

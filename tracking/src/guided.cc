@@ -45,7 +45,7 @@ struct CameraWork {
   std::vector<Request> requests;  // sorted by video frame
   std::vector<Observation2d> found_rows;
   std::set<std::pair<int, int>> found;  // (frame, tag)
-  double decode_s = 0, search_s = 0;
+  double decode_s = 0, search_s = 0, search_cpu_s = 0;
   std::exception_ptr error;
 };
 
@@ -96,6 +96,7 @@ void SearchCamera(const std::filesystem::path& video_dir, const std::string& cam
     work->decode_s += Seconds(t0);
     if (index != r.video_frame) break;  // the video is shorter than the tracks say
     t0 = Clock::now();
+    const double c0 = internal::ThreadCpuSeconds();
     auto image = tag_images.find(r.tag);
     if (image == tag_images.end()) {
       image = tag_images.emplace(r.tag, TagImage(track.detector.family, r.tag)).first;
@@ -137,6 +138,7 @@ void SearchCamera(const std::filesystem::path& video_dir, const std::string& cam
       break;
     }
     work->search_s += Seconds(t0);
+    work->search_cpu_s += internal::ThreadCpuSeconds() - c0;
   }
 }
 
@@ -179,6 +181,7 @@ std::vector<Observation2d> GuidedDetect(const Rig& rig, const std::filesystem::p
   std::map<std::tuple<std::string, int, int>, Quad> tried;
   for (int round = 0; round < options.rounds; ++round) {
     auto t0 = Clock::now();
+    const double c0 = internal::ThreadCpuSeconds();
     TriangulationSummary tri_summary;
     const std::vector<Marker3d> markers =
         Triangulate(rig, obs, TriangulationOptions{}, &tri_summary);
@@ -291,6 +294,7 @@ std::vector<Observation2d> GuidedDetect(const Rig& rig, const std::filesystem::p
     }
     s.requests += round_requests;
     s.search_s += Seconds(t0);
+    s.search_cpu_s += internal::ThreadCpuSeconds() - c0;
     if (round_requests == 0) break;
 
     std::atomic<int> next{0};
@@ -325,6 +329,7 @@ std::vector<Observation2d> GuidedDetect(const Rig& rig, const std::filesystem::p
     for (size_t c = 0; c < cameras.size(); ++c) {
       s.decode_s += work[c].decode_s;
       s.search_s += work[c].search_s;
+      s.search_cpu_s += work[c].search_cpu_s;
       for (const Request& r : work[c].requests) {
         if (work[c].found.count({r.frame, r.tag}) == 0)
           tried[{cameras[c], r.frame, r.tag}] = r.starts[0];

@@ -43,7 +43,19 @@ struct TagState {
   int frame = 0;        // the frame of `corners`
   int flow_frames = 0;  // consecutive frames followed by flow up to `frame`
   int pass = 0;         // the DetectAround pass that found it last
+  Quad detected;        // its corners when last detected (not flowed)
 };
+
+// The largest relative change of a quad's four edges and two diagonals from `a` to `b`.
+double ShapeChange(const Quad& a, const Quad& b) {
+  double worst = 0;
+  const int pairs[6][2] = {{0, 1}, {1, 2}, {2, 3}, {3, 0}, {0, 2}, {1, 3}};
+  for (const auto& p : pairs) {
+    const double la = cv::norm(a[p[1]] - a[p[0]]), lb = cv::norm(b[p[1]] - b[p[0]]);
+    worst = std::max(worst, la > 0 ? std::abs(lb / la - 1) : 1.0);
+  }
+  return worst;
+}
 
 // A region detected at a scale (AprilTagDetector::DetectScaled).
 struct Crop {
@@ -101,9 +113,10 @@ class TemporalTracker {
   // (TemporalOptions: scaled up when small, on the other encoding). Returns every accepted
   // tag found, wanted or not.
   // `pass` (optional) receives the pass that found each wanted tag.
+  // `verify`: FitKnownTag at the predicted corners first (with verify_known).
   std::map<int, TagDetection> DetectAround(const cv::Mat& grey, const std::vector<Wanted>& wanted,
                                            bool first_pass_only = false,
-                                           std::map<int, int>* pass = nullptr);
+                                           std::map<int, int>* pass = nullptr, bool verify = true);
   // FitKnownTag from `start` (frame coordinates); true with `d` the verified detection when
   // the tag's code reads within max_hamming and the quad passes the filter. Counted in
   // `verified`.
@@ -157,7 +170,8 @@ std::map<int, TagDetection> TemporalTracker::DetectFull(const cv::Mat& grey) {
   ++out_->full_frame_passes;
   const auto t0 = Clock::now();
   std::map<int, TagDetection> best;
-  KeepBest(detector_.DetectScaled(grey, t_.full_frame_scale), grey.size(), options_, out_, &best);
+  KeepBest(detector_.DetectScaled(grey, t_.full_frame_scale, false, t_.full_frame_decimate),
+           grey.size(), options_, out_, &best);
   out_->full_frame_s += Seconds(t0, Clock::now());
   return best;
 }
@@ -256,9 +270,9 @@ std::map<int, TagDetection> TemporalTracker::DetectInCrops(const cv::Mat& grey,
 std::map<int, TagDetection> TemporalTracker::DetectAround(const cv::Mat& grey,
                                                           const std::vector<Wanted>& wanted,
                                                           bool first_pass_only,
-                                                          std::map<int, int>* pass) {
+                                                          std::map<int, int>* pass, bool verify) {
   std::map<int, TagDetection> found;
-  if (verify_) {
+  if (verify_ && verify) {
     // First without the detector: each tag where it is predicted, read from its known code.
     for (const Wanted& w : wanted) {
       if (w.rect.empty()) continue;
@@ -268,6 +282,7 @@ std::map<int, TagDetection> TemporalTracker::DetectAround(const cv::Mat& grey,
       if (pass != nullptr) (*pass)[w.id] = -1;
     }
   }
+  if (!t_.crop_search && verify_) return found;
   const bool other = t_.retry_other_encoding && options_.detector.linearize_srgb &&
                      options_.detector.fit_edges_linear;
   constexpr double kAny = std::numeric_limits<double>::infinity();
@@ -538,7 +553,9 @@ void TemporalTracker::Process(int frame, const cv::Mat& grey) {
 
   bool full = frame - last_full_ >= t_.full_frame_every;
   std::map<int, TagDetection> found;
-  std::map<int, int> found_pass;  // the DetectAround pass that found a tag
+  std::map<int, int> found_pass;   // the DetectAround pass that found a tag
+  std::map<int, Quad> early_flow;  // flow_before_crops: flowed from the previous frame
+  std::set<int> early_flowed;      // the tags flow was run for (passed or not)
   if (full) {
     found = DetectScheduled(grey);
   } else {
@@ -551,7 +568,45 @@ void TemporalTracker::Process(int frame, const cv::Mat& grey) {
       // looked for in its preferred pass only while flow follows it.
       wanted.back().retry = s.flow_frames == 0;
     }
-    if (!wanted.empty()) found = DetectAround(grey, wanted, false, &found_pass);
+    if (!wanted.empty() && verify_ && t_.flow_before_crops && previous != nullptr) {
+      // The cheap searches first: each tag read at its predicted corners, then at the
+      // corners optical flow gives; the detector's crops only for the tags both miss.
+      std::vector<Wanted> rest;
+      std::vector<int> to_flow;
+      for (const Wanted& w : wanted) {
+        TagDetection d;
+        if (!w.rect.empty() && VerifyAt(grey, w.id, w.predicted, &d)) {
+          found.emplace(w.id, d);
+          found_pass[w.id] = -1;
+        } else {
+          rest.push_back(w);
+          const TagState& s = tags_.at(w.id);
+          if (s.frame == previous->frame) to_flow.push_back(w.id);
+        }
+      }
+      early_flow = Flow(previous->grey, grey, to_flow);
+      early_flowed.insert(to_flow.begin(), to_flow.end());
+      std::vector<Wanted> crops;
+      for (const Wanted& w : rest) {
+        auto f = early_flow.find(w.id);
+        TagDetection d;
+        if (t_.verify_flowed && f != early_flow.end() && VerifyAt(grey, w.id, f->second, &d)) {
+          found.emplace(w.id, d);
+          found_pass[w.id] = -1;
+          ++out_->verified_flowed;
+          early_flow.erase(f);
+        } else {
+          crops.push_back(w);
+        }
+      }
+      if (!crops.empty()) {
+        for (auto& [id, d] : DetectAround(grey, crops, false, &found_pass, false)) {
+          found.emplace(id, d);
+        }
+      }
+    } else if (!wanted.empty()) {
+      found = DetectAround(grey, wanted, false, &found_pass);
+    }
   }
 
   // Tags not found: follow them by flow while they may be; the rest are lost.
@@ -565,7 +620,19 @@ void TemporalTracker::Process(int frame, const cv::Mat& grey) {
     }
   }
   std::map<int, Quad> flowed;
-  if (previous != nullptr) flowed = Flow(previous->grey, grey, to_flow);
+  {
+    std::vector<int> not_yet;
+    for (int id : to_flow) {
+      if (early_flowed.count(id) == 0) {
+        not_yet.push_back(id);
+      } else if (early_flow.count(id) > 0) {
+        flowed[id] = early_flow[id];  // flowed already (its code did not read there)
+      }
+    }
+    if (previous != nullptr) {
+      for (auto& [id, q] : Flow(previous->grey, grey, not_yet)) flowed[id] = q;
+    }
+  }
   for (int id : to_flow) {
     if (flowed.count(id) == 0) lost.push_back(id);
   }
@@ -574,10 +641,23 @@ void TemporalTracker::Process(int frame, const cv::Mat& grey) {
     // FitKnownTag and the crop too blurred for the detector): then it is a detection.
     for (auto it = flowed.begin(); it != flowed.end();) {
       TagDetection d;
-      if (VerifyAt(grey, it->first, it->second, &d)) {
+      if (early_flowed.count(it->first) == 0 && VerifyAt(grey, it->first, it->second, &d)) {
         found.emplace(it->first, d);
         found_pass[it->first] = -1;
         ++out_->verified_flowed;
+        it = flowed.erase(it);
+      } else {
+        ++it;
+      }
+    }
+  }
+  if (t_.flow_max_shape_change > 0) {
+    // A flowed square that has changed shape from the tag's last detection by more than a
+    // tag turns in that time has slid off its corners: lost, not tracked.
+    for (auto it = flowed.begin(); it != flowed.end();) {
+      const TagState& s = tags_.at(it->first);
+      if (ShapeChange(s.detected, it->second) > t_.flow_max_shape_change) {
+        lost.push_back(it->first);
         it = flowed.erase(it);
       } else {
         ++it;
@@ -614,6 +694,7 @@ void TemporalTracker::Process(int frame, const cv::Mat& grey) {
     if (it == tags_.end()) {
       TagState s;
       s.corners = d.corners;
+      s.detected = d.corners;
       s.frame = frame;
       tags_[id] = s;
       newcomers.push_back(id);
@@ -622,6 +703,7 @@ void TemporalTracker::Process(int frame, const cv::Mat& grey) {
       for (int k = 0; k < 4; ++k) s.velocity[k] = (d.corners[k] - s.corners[k]) / (frame - s.frame);
       s.has_velocity = true;
       s.corners = d.corners;
+      s.detected = d.corners;
       s.frame = frame;
       s.flow_frames = 0;
     }
@@ -665,6 +747,7 @@ void TemporalTracker::Finish() {
     Emit(frame, id, d.corners, d.center, "detected", d.decision_margin);
     TagState s;
     s.corners = d.corners;
+    s.detected = d.corners;
     s.frame = frame;
     tags_[id] = s;
     Backfill(id, frame, d.corners);
@@ -685,12 +768,15 @@ void TrackCameraTemporal(const std::filesystem::path& video_dir, const std::stri
     const bool more = source.Next(&grey);
     const auto t1 = Clock::now();
     out->decode_s += Seconds(t0, t1);
+    const double c1 = ThreadCpuSeconds();
     if (!more) {
       tracker.Finish();
+      out->detect_cpu_s += ThreadCpuSeconds() - c1;
       out->detect_s += Seconds(t1, Clock::now());
       break;
     }
     tracker.Process(frame, grey);
+    out->detect_cpu_s += ThreadCpuSeconds() - c1;
     out->detect_s += Seconds(t1, Clock::now());
     out->frames = frame + 1;
   }

@@ -30,11 +30,15 @@ struct CameraTrack {
   long roi_passes = 0;
   double decode_s = 0;
   double detect_s = 0;
+  double detect_cpu_s = 0;
   double full_frame_s = 0;
   double roi_s = 0;
   double flow_s = 0;
   std::exception_ptr error;
 };
+
+// CPU time of the calling thread, seconds.
+double ThreadCpuSeconds();
 
 // Five rows (corners 0-3, then the centre as corner -1) of one tag view.
 void AppendTagRows(int frame, const std::string& camera, int id,

@@ -9,6 +9,8 @@
 #include <ceres/tiny_solver_autodiff_function.h>
 #pragma GCC diagnostic pop
 
+#include <time.h>
+
 #include <Eigen/SVD>
 #include <algorithm>
 #include <atomic>
@@ -178,6 +180,9 @@ bool TemporalOptions::IsValid(std::string* error) const {
   if (!(full_frame_scale >= 0.25 && full_frame_scale <= 4)) {
     return Fail(error, "temporal.full_frame_scale must be in [0.25, 4]");
   }
+  if (!(full_frame_decimate == 0 || (full_frame_decimate >= 1 && full_frame_decimate <= 8))) {
+    return Fail(error, "temporal.full_frame_decimate must be 0 or in [1, 8]");
+  }
   if (!(subject_grow >= 0)) return Fail(error, "temporal.subject_grow must be >= 0");
   if (!(roi_max_area_fraction > 0 && roi_max_area_fraction <= 1)) {
     return Fail(error, "temporal.roi_max_area_fraction must be in (0, 1]");
@@ -187,6 +192,9 @@ bool TemporalOptions::IsValid(std::string* error) const {
   }
   if (flow_levels < 0 || flow_levels > 6) return Fail(error, "temporal.flow_levels must be 0..6");
   if (!(flow_max_fb_px > 0)) return Fail(error, "temporal.flow_max_fb_px must be > 0");
+  if (!(flow_max_shape_change >= 0)) {
+    return Fail(error, "temporal.flow_max_shape_change must be >= 0");
+  }
   if (max_flow_frames < 0) return Fail(error, "temporal.max_flow_frames must be >= 0");
   if (backfill_frames < 0) return Fail(error, "temporal.backfill_frames must be >= 0");
   if (!(lost_search_widen >= 1)) return Fail(error, "temporal.lost_search_widen must be >= 1");
@@ -226,6 +234,12 @@ void AppendTagRows(int frame, const std::string& camera, int id,
   }
 }
 
+double ThreadCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
 void KeepBest(const std::vector<TagDetection>& found, const cv::Size& size,
               const TrackOptions& options, CameraTrack* out, std::map<int, TagDetection>* best) {
   for (const TagDetection& d : found) {
@@ -257,8 +271,8 @@ void TrackCameraFullFrame(const fs::path& video_dir, const std::string& camera,
     const auto t1 = Clock::now();
     out->decode_s += Seconds(t0, t1);
     if (!more) break;
+    const double c1 = ThreadCpuSeconds();
     const std::vector<TagDetection> found = detector.Detect(grey);
-    out->detect_s += Seconds(t1, Clock::now());
     out->frames = frame + 1;
     best.clear();
     KeepBest(found, grey.size(), options, out, &best);
@@ -267,6 +281,8 @@ void TrackCameraFullFrame(const fs::path& video_dir, const std::string& camera,
       AppendTagRows(frame, camera, id, d.corners, d.center, "detected", d.decision_margin,
                     &out->obs);
     }
+    out->detect_cpu_s += ThreadCpuSeconds() - c1;
+    out->detect_s += Seconds(t1, Clock::now());
   }
 }
 
@@ -340,6 +356,7 @@ std::vector<Observation2d> TrackTake(const fs::path& video_dir,
     s.roi_passes += t.roi_passes;
     s.timing.decode_s += t.decode_s;
     s.timing.detect_s += t.detect_s;
+    s.timing.detect_cpu_s += t.detect_cpu_s;
     s.timing.full_frame_s += t.full_frame_s;
     s.timing.roi_s += t.roi_s;
     s.timing.flow_s += t.flow_s;

@@ -893,6 +893,25 @@ TEST(AprilTag, DetectScaledMapsCornersBack) {
     }
   }
   EXPECT_THROW(detector.DetectScaled(image, 0.1), Error);
+  // Quads found at quad_decimate 2 (the fast full-frame pass): a 32 px tag is found, its
+  // edges refined at full resolution (within 0.3 px: the library's refinement from the
+  // coarser quad).
+  for (double decimate : {2.0, 3.0}) {
+    SCOPED_TRACE(decimate);
+    const auto found = detector.DetectScaled(image, 1.0, false, decimate);
+    ASSERT_EQ(found.size(), 1u);
+    EXPECT_EQ(found[0].id, 21);
+    for (int k = 0; k < 4; ++k) {
+      EXPECT_NEAR(found[0].corners[k].x, expected[k].x, 0.3);
+      EXPECT_NEAR(found[0].corners[k].y, expected[k].y, 0.3);
+    }
+  }
+  // A 16 px tag (2 px a cell) is too small for decimate 3, found at 1 (the options' value is
+  // restored after a decimated call).
+  cv::Mat small = RenderUpright("tag36h11", 4, 2, 61, 41, 240, 180);
+  EXPECT_TRUE(detector.DetectScaled(small, 1.0, false, 3.0).empty());
+  EXPECT_EQ(detector.Detect(small).size(), 1u);
+  EXPECT_THROW(detector.DetectScaled(image, 1.0, false, 0.5), Error);
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1035,6 +1054,21 @@ TEST(TemporalTracking, CropsFlowAndAgreementWithFullFrame) {
             << worst_verified << " px\n";
   EXPECT_LT(worst_verified, 0.05);
 
+  // Only FitKnownTag and flow between full-frame passes (crop_search off), flowed corners
+  // read before anything else (flow_before_crops), full-frame passes at quad_decimate 2:
+  // the same detections, the detector in no crop around the tag (the subject region after
+  // each full-frame pass is the only crop), the blurred frames flowed.
+  TrackOptions cheap = fitted_temporal;
+  cheap.temporal_options.crop_search = false;
+  cheap.temporal_options.flow_before_crops = true;
+  cheap.temporal_options.full_frame_decimate = 2;
+  const auto cheap_obs = TrackTake(video, {"cam00"}, cheap, &summary);
+  EXPECT_EQ(summary.detections, kFrames - 2);
+  EXPECT_EQ(summary.tracked, 2);
+  EXPECT_LE(summary.roi_passes, 2 * summary.full_frame_passes);
+  EXPECT_GT(summary.timing.detect_cpu_s, 0);
+  ASSERT_EQ(cheap_obs.size(), 5u * kFrames);
+
   // Deterministic whatever the thread count.
   temporal.threads = 1;
   const auto one = TrackTake(video, {"cam00", "cam01"}, temporal, nullptr);
@@ -1090,6 +1124,11 @@ TEST(TemporalTracking, OptionsAreChecked) {
   options = TrackOptions();
   options.filter.max_edge_ratio = 0.5;
   EXPECT_FALSE(options.IsValid(&error));
+  options = TrackOptions();
+  options.temporal_options.full_frame_decimate = 0.5;
+  EXPECT_FALSE(options.IsValid(&error));
+  options.temporal_options.full_frame_decimate = 2;
+  EXPECT_TRUE(options.IsValid(&error));
 }
 
 // ---------------------------------------------------------------------------------------

@@ -63,8 +63,12 @@ class AprilTagDetector {
   // its own resolution. Scale 1 is Detect.
   // `other_encoding` (with linearize_srgb and fit_edges_linear): find the quads on the
   // linearized frame instead of the encoded one; each finds some tags the other misses.
+  // `quad_decimate` > 0 finds the quads at that decimation instead of the options' (edges
+  // refined and codes read at full resolution, as the library does): a fast full-frame pass
+  // for the tags large enough.
   std::vector<TagDetection> DetectScaled(const cv::Mat& grey, double scale,
-                                         bool other_encoding = false) const;
+                                         bool other_encoding = false,
+                                         double quad_decimate = 0) const;
 
  private:
   struct Impl;

@@ -48,6 +48,7 @@ struct GuidedSummary {
   long replaced_tracked = 0;  // found views that had only `tracked` rows (those are dropped)
   double decode_s = 0;        // summed over threads
   double search_s = 0;        // triangulation, projection and FitKnownTag, summed
+  double search_cpu_s = 0;    // search_s as CPU time of the threads that did it
   double wall_s = 0;
 };
 

@@ -80,6 +80,15 @@ struct TemporalOptions {
   // its code reads there, the view is a detection (with fitted edges), not `tracked`. Horse
   // ring (8 cameras, realistic): detection_rate 0.887 -> 0.919, tracked_fraction 0.043 -> 0.012.
   bool verify_flowed = true;
+  // With verify_known and verify_flowed, a tag not read at its predicted corners is read at
+  // the corners flow gives before any crop is searched by the detector (which then searches
+  // only for the tags neither reads). Off: measured no faster (demo take, detection CPU 4.16
+  // s against 4.22 s) and detection_rate 0.976 instead of 0.977 (with guided detection).
+  bool flow_before_crops = false;
+  // The detector in crops around followed tags (forwards and backwards) that FitKnownTag
+  // does not read; false (with verify_known): only FitKnownTag and flow follow tags, and
+  // the detector runs in full-frame passes only (faster, fewer tags: see README).
+  bool crop_search = true;
   // Cells of the code (with its borders: 100 for tag36h11) FitKnownTag may read wrong; -1:
   // DetectorOptions::max_hamming. A tag followed is where it is predicted, so a few misread
   // cells of a small or blurred tag (2 px a cell) are no risk of a wrong id: content that is
@@ -103,6 +112,11 @@ struct TemporalOptions {
   double roi_scale_below_px = 32;
   bool retry_other_encoding = true;
   double full_frame_scale = 1.0;
+  // Full-frame passes find quads at this quad_decimate (0: DetectorOptions::quad_decimate).
+  // At 2 with full_frame_every 8 and subject_other_encoding off, demo take (horse ring,
+  // guided detection after): 1.4x faster than full-frame detection, detection_rate 0.895
+  // against 0.883; the standard line take loses small newcomers (0.793 against 0.881).
+  double full_frame_decimate = 0;
   // After each full-frame pass, the box around the tags known or found, grown on each side
   // by subject_grow times its larger side, is searched again at subject_scale (new tags of
   // the subject appear near its others; a small one is missed at full_frame_scale). Skipped
@@ -120,6 +134,11 @@ struct TemporalOptions {
   int flow_levels = 3;          // pyramid levels above the base
   double flow_max_fb_px = 2.0;  // forward-backward disagreement allowed per corner
   int max_flow_frames = 5;      // consecutive frames a tag may be followed by flow
+  // A flowed quad whose edges or diagonals differ from the tag's last detected quad by more
+  // than this fraction is lost, not tracked (0: no check). Standard take at 0.15 with
+  // max_flow_frames 30: tracked corners 2.0 px RMS instead of 6.0, detection_rate (guided
+  // after) 0.958 instead of 0.960; not yet measured end to end, so off.
+  double flow_max_shape_change = 0;
   // A tag that neither its crop nor flow finds is searched for in a crop whose margin is
   // this many times larger (at scale 1; 1: not), then (redetect_on_loss) by a full-frame
   // pass in that frame. Lost tags come back at the next full-frame pass, and the frames
@@ -145,6 +164,8 @@ struct TrackOptions {
 struct TrackTiming {
   double decode_s = 0;  // summed over threads
   double detect_s = 0;  // summed over threads (temporal: everything but decoding)
+  // detect_s as CPU time of the threads that did it (a fairer measure on a busy machine).
+  double detect_cpu_s = 0;
   double wall_s = 0;
   // Temporal tracking's share of detect_s: full-frame passes, crop passes (the backward
   // search included) and optical flow.
