@@ -102,7 +102,14 @@ struct TagObs {
   // lens model is rough at the image's edge); the bundle adjustment judges it again.
   bool excluded = false;
   bool dropped = false;  // an outlier in the bundle adjustment
+  double weight = 1.0;   // residual weight in the bundle adjustment (WeightTagsBySize)
   bool Used(bool start) const { return !dropped && !(start && excluded); }
+  // The shortest edge of the tag as observed, pixels.
+  double ShortestEdgePx() const {
+    double e = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < 4; ++k) e = std::min(e, (px[(k + 1) % 4] - px[k]).norm());
+    return e;
+  }
 };
 
 // One camera's sight of the board in one frame.
@@ -284,7 +291,8 @@ void InitCamera(CameraState* cam, const std::string& name, const cv::Size& size,
       dist = cv::Mat::zeros(1, 5, CV_64F);
       cv::calibrateCamera(obj_all, img_all, size, K, dist, rvecs, tvecs, pinhole, criteria);
       cv::calibrateCamera(obj_all, img_all, size, K, dist, rvecs, tvecs, std_in, std_ex, per_view,
-                          cv::CALIB_USE_INTRINSIC_GUESS | (o.fix_k3 ? cv::CALIB_FIX_K3 : 0),
+                          cv::CALIB_USE_INTRINSIC_GUESS | (o.fix_k3 ? cv::CALIB_FIX_K3 : 0) |
+                              (o.fix_tangential ? cv::CALIB_ZERO_TANGENT_DIST : 0),
                           criteria);
     } catch (const cv::Exception& e) {
       Fail("camera " + name + ": cv::calibrateCamera failed: " + e.err);
@@ -442,19 +450,20 @@ bool ProjectCorner(const T* intr, const T* cam_from_world, const T* world_from_b
 
 // One observed corner: residual (pixels) over intrinsics, cam_from_world, world_from_board.
 struct CornerResidual {
-  CornerResidual(const Eigen::Vector3d& corner_in_board, const Eigen::Vector2d& px)
-      : X(corner_in_board), uv(px) {}
+  CornerResidual(const Eigen::Vector3d& corner_in_board, const Eigen::Vector2d& px, double w = 1.0)
+      : X(corner_in_board), uv(px), weight(w) {}
   template <typename T>
   bool operator()(const T* intr, const T* cam_from_world, const T* world_from_board,
                   T* residual) const {
     T u, v;
     if (!ProjectCorner(intr, cam_from_world, world_from_board, X, &u, &v)) return false;
-    residual[0] = u - T(uv.x());
-    residual[1] = v - T(uv.y());
+    residual[0] = T(weight) * (u - T(uv.x()));
+    residual[1] = T(weight) * (v - T(uv.y()));
     return true;
   }
   Eigen::Vector3d X;
   Eigen::Vector2d uv;
+  double weight;
 };
 
 // The same with the camera held fixed (copied in): only the board pose is a parameter.
@@ -482,7 +491,21 @@ struct BoardResidual {
   Eigen::Vector2d uv;
 };
 
+// A zero-mean Gaussian prior on a camera's tangential distortion (p1, p2), in the corner
+// residuals' units: weight = corner noise (pixels per axis) / the prior's sigma.
+struct TangentialPrior {
+  explicit TangentialPrior(double w) : weight(w) {}
+  template <typename T>
+  bool operator()(const T* intr, T* residual) const {
+    residual[0] = T(weight) * intr[6];
+    residual[1] = T(weight) * intr[7];
+    return true;
+  }
+  double weight;
+};
+
 struct BundleState {
+  double noise_px = 0;  // corner noise per axis (pixels), from the first solve; 0 before it
   std::vector<std::array<double, kIntrinsics>> intr;      // per camera
   std::vector<std::array<double, 6>> cam_from_world;      // per camera
   std::map<int, std::array<double, 6>> world_from_board;  // per frame outside the ground run
@@ -586,7 +609,7 @@ int SolveBundle(std::vector<CameraState>* cams, BundleState* s, const BoardSpec&
         if (t.dropped) continue;
         for (int k = 0; k < 4; ++k) {
           auto* cost = new ceres::AutoDiffCostFunction<CornerResidual, 2, kIntrinsics, 6, 6>(
-              new CornerResidual(board.CornerInBoard(t.tag, k), t.px[k]));
+              new CornerResidual(board.CornerInBoard(t.tag, k), t.px[k], t.weight));
           problem.AddResidualBlock(cost, loss, s->intr[c].data(), s->cam_from_world[c].data(), b);
         }
       }
@@ -602,8 +625,15 @@ int SolveBundle(std::vector<CameraState>* cams, BundleState* s, const BoardSpec&
     if (!problem.HasParameterBlock(s->intr[c].data())) continue;
     ordering->AddElementToGroup(s->intr[c].data(), 1);
     ordering->AddElementToGroup(s->cam_from_world[c].data(), 1);
-    if (o.fix_k3)
-      problem.SetManifold(s->intr[c].data(), new ceres::SubsetManifold(kIntrinsics, {8}));
+    std::vector<int> fixed;
+    if (o.fix_tangential) fixed.push_back(6), fixed.push_back(7);
+    if (o.fix_k3) fixed.push_back(8);
+    if (!fixed.empty())
+      problem.SetManifold(s->intr[c].data(), new ceres::SubsetManifold(kIntrinsics, fixed));
+    if (!o.fix_tangential && o.tangential_prior > 0 && s->noise_px > 0)
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<TangentialPrior, 2, kIntrinsics>(
+                                   new TangentialPrior(s->noise_px / o.tangential_prior)),
+                               nullptr, s->intr[c].data());
   }
   ceres::Solver::Options so;
   so.linear_solver_type = cams->size() <= 30 ? ceres::DENSE_SCHUR : ceres::SPARSE_SCHUR;
@@ -728,6 +758,60 @@ bool DropOutliers(std::vector<CameraState>* cams, BundleState* s, const BoardSpe
   return dropped_tags;
 }
 
+// Corner noise per axis (pixels): the RMS corner distance of the active views over sqrt(2).
+double CornerNoisePx(std::vector<CameraState>* cams, BundleState* s, const BoardSpec& board) {
+  double sq = 0;
+  int corners = 0;
+  for (auto& [frame, views] : ActiveByFrame(cams))
+    for (const auto& [c, v] : views) {
+      int n = 0;
+      const double r = Rms(ViewResiduals(*v, c, s, board), &n);
+      sq += r * r * n;
+      corners += n;
+    }
+  return corners > 0 ? std::sqrt(sq / corners / 2) : 0;
+}
+
+// Corner noise grows as tags shrink in the image (blur and compression cost small tags the
+// most), so the bundle adjustment weights each tag by its expected noise. The model is fitted
+// to the solution's own residuals: a tag's mean squared corner distance against its shortest
+// observed edge e, as sigma^2(e) = a + b / e^2 (linear least squares). Weights are
+// sigma(median tag) / sigma(e), clamped to [1/kMaxWeight, kMaxWeight].
+void WeightTagsBySize(std::vector<CameraState>* cams, BundleState* s, const BoardSpec& board) {
+  constexpr double kMaxWeight = 4.0;
+  Eigen::Matrix2d AtA = Eigen::Matrix2d::Zero();
+  Eigen::Vector2d Atb = Eigen::Vector2d::Zero();
+  std::vector<double> edges;
+  for (auto& [frame, views] : ActiveByFrame(cams))
+    for (const auto& [c, v] : views) {
+      const auto d = ViewResiduals(*v, c, s, board);
+      size_t i = 0;
+      for (const auto& t : v->tags) {
+        if (t.dropped) continue;
+        const auto& r = d[i++];
+        const double msq = 0.25 * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3]);
+        const double e = t.ShortestEdgePx();
+        const Eigen::Vector2d a(1.0, 1.0 / (e * e));
+        AtA += a * a.transpose();
+        Atb += a * msq;
+        edges.push_back(e);
+      }
+    }
+  if (edges.size() < 10 || std::abs(AtA.determinant()) < 1e-30) return;
+  Eigen::Vector2d ab = AtA.ldlt().solve(Atb);
+  ab = ab.cwiseMax(0.0);
+  if (!(ab.sum() > 0)) return;
+  const double e_med = Median(edges);
+  auto sigma2 = [&](double e) { return ab[0] + ab[1] / (e * e); };
+  const double ref = sigma2(e_med);
+  for (auto& cam : *cams)
+    for (auto& v : cam.views)
+      for (auto& t : v.tags) {
+        const double s2 = sigma2(t.ShortestEdgePx());
+        t.weight = s2 > 0 ? std::clamp(std::sqrt(ref / s2), 1.0 / kMaxWeight, kMaxWeight) : 1.0;
+      }
+}
+
 }  // namespace
 
 bool CalibrationOptions::IsValid(std::string* error) const {
@@ -741,6 +825,7 @@ bool CalibrationOptions::IsValid(std::string* error) const {
     return fail("max_init_views must be at least min_views_per_camera");
   if (min_shared_views < 1) return fail("min_shared_views must be at least 1");
   if (!(robust_loss_px > 0)) return fail("robust_loss_px must be positive");
+  if (!(tangential_prior >= 0)) return fail("tangential_prior must not be negative");
   if (!(outlier_factor >= 1)) return fail("outlier_factor must be at least 1");
   if (!(outlier_min_px >= 0)) return fail("outlier_min_px must not be negative");
   if (max_outlier_rounds < 0) return fail("max_outlier_rounds must not be negative");
@@ -891,6 +976,11 @@ Rig Calibrate(const std::vector<BoardObservation>& observations,
   s.ground_last = ground_last;
 
   int iterations = SolveBundle(&cams, &s, board, o);
+  // Then the noise model's weights and the tangential prior, and the problem solved again.
+  if (o.weight_by_tag_size) WeightTagsBySize(&cams, &s, board);
+  if (o.tangential_prior > 0) s.noise_px = CornerNoisePx(&cams, &s, board);
+  if (o.weight_by_tag_size || o.tangential_prior > 0)
+    iterations += SolveBundle(&cams, &s, board, o);
   int rounds = 0;
   while (rounds < o.max_outlier_rounds && DropOutliers(&cams, &s, board, o)) {
     CheckConnected(cams, names, o);

@@ -31,7 +31,10 @@
 //  5. One Ceres bundle adjustment over all cameras (intrinsics, distortion, pose as
 //     angle-axis + translation) and one board pose per frame (the ground frames share one
 //     pose, held at identity: gauge and scale), one residual per observed corner with a
-//     Huber loss (DENSE_SCHUR, board poses eliminated first). Then outliers, and the problem
+//     Huber loss (DENSE_SCHUR, board poses eliminated first). Solved once, then again with
+//     each tag weighted by a corner-noise model fitted to that solve's residuals against the
+//     tag's size in pixels (`weight_by_tag_size`) and a weak prior on the tangential
+//     distortion (`tangential_prior`). Then outliers, and the problem
 //     solved again, up to `max_outlier_rounds` times. A view is an outlier when its score (the
 //     median of its tags' RMS) is above `outlier_factor` x the median view score and above
 //     `outlier_min_px`; in a frame with an outlier, the board pose that most views agree with
@@ -75,6 +78,19 @@ struct CalibrationOptions {
   // by default: a free k3 fits the board as well but extrapolates poorly to the parts of
   // the image the board never reached (2.6 px against 0.15 px in the synthetic test).
   bool fix_k3 = true;
+  // Tangential distortion (p1, p2) held at 0 when true.
+  bool fix_tangential = false;
+  // Sigma of a zero-mean Gaussian prior on p1 and p2 (0: none). Tangential distortion
+  // trades against the camera's rotation and principal point (its quadratic image terms are
+  // close to a small rotation's), and a board that stays in the middle of the image cannot
+  // tell them apart; a weak prior, of the size of an ordinary lens's decentring (1e-3),
+  // keeps p1, p2 from absorbing the rotation. Human-walk ring: 0.143 deg worst rotation
+  // without, 0.139 deg with (5e-4: 0.129 deg).
+  double tangential_prior = 1e-3;
+  // Weight each tag's residuals by its expected corner noise, from a noise model
+  // sigma^2 = a + b / edge^2 (edge: the tag's shortest observed edge, pixels) fitted to the
+  // first solve's residuals; then solve again.
+  bool weight_by_tag_size = true;
   // Huber loss scale for a corner residual, pixels.
   double robust_loss_px = 1.0;
   // A view is an outlier when its score (median of its tags' RMS, pixels) exceeds both
