@@ -98,6 +98,13 @@ json SubjectCalibrationReport(const ik::Skeleton& templ, const ik::Skeleton& fou
     if (ji < summary.length_estimated.size() && !summary.length_estimated[ji]) continue;
     const double lt = templ.joints[ji].offset.norm(), lf = found.joints[ji].offset.norm();
     json e = {{"scale", summary.length_scale[ji]}, {"template_m", lt}, {"found_m", lf}};
+    if (ji < summary.length_sigma.size()) {
+      e["sigma_pct"] = 100 * summary.length_sigma[ji];
+      e["observable"] = summary.length_observable[ji] != 0;
+    }
+    if (ji < summary.length_group.size() && summary.length_group[ji] >= 0 &&
+        summary.length_group[ji] != static_cast<int>(ji))
+      e["shares_scale_of"] = templ.joints[summary.length_group[ji]].name;
     if (same && truth->joints[ji].name == templ.joints[ji].name) {
       const double ltr = truth->joints[ji].offset.norm();
       e["truth_m"] = ltr;

@@ -254,8 +254,11 @@ void Horse::Build() {
   AddTag(&s_, 1, 0.12, V(0, -0.22, 0.80), Z, Y);
   AddTag(&s_, 2, 0.14, V(0.11, 0, 0.35), X, Y);
   AddTag(&s_, 2, 0.14, V(-0.11, 0, 0.35), -X, Y);
-  AddTag(&s_, 3, 0.12, V(0.10, 0, 0.25), X, Y);
-  AddTag(&s_, 3, 0.12, V(-0.10, 0, 0.25), -X, Y);
+  // The head's side tags sit towards the muzzle (z 0.35, not 0.25): nearer the poll, a
+  // subject with a neck 10 % larger and a head 5 % smaller than the template's
+  // (--subject-error 10) hid them inside the neck's box in every frame.
+  AddTag(&s_, 3, 0.12, V(0.10, 0, 0.35), X, Y);
+  AddTag(&s_, 3, 0.12, V(-0.10, 0, 0.35), -X, Y);
   AddTag(&s_, 3, 0.12, V(0, 0.125, 0.25), Y, Z);
 
   // Legs: left fore, right fore, left hind, right hind (left lead).
@@ -298,10 +301,12 @@ void Horse::Build() {
     // and 12 cm tags the line rig lost the fore legs as the horse left the views (the tags
     // at ~20 px were found by one camera of two). Hind legs: cannon and hoof 15 cm deep; a
     // hind cannon deeper than its hoof stuck out past the hoof's faces at a flexed fetlock
-    // and hid the hind hooves' tags from the ring's cameras.
+    // and hid the hind hooves' tags from the ring's cameras; so the hind hoof is 17 cm deep
+    // (13 cm tags), which keeps it proud of a cannon 2 % larger on a hoof 4.5 % smaller
+    // (--subject-error 10 lost 40 % of the hind hooves' views with equal depths).
     const double depths[4] = {leg.fore ? 0.19 : 0.20, 0.18, leg.fore ? 0.175 : 0.15,
-                              leg.fore ? 0.19 : 0.15};
-    const double side_tags[4] = {0.15, 0.14, leg.fore ? 0.14 : 0.115, leg.fore ? 0.15 : 0.12};
+                              leg.fore ? 0.19 : 0.17};
+    const double side_tags[4] = {0.15, 0.14, leg.fore ? 0.14 : 0.115, leg.fore ? 0.15 : 0.13};
     const double end_tags[4] = {leg.fore ? 0.12 : 0.15, leg.fore ? 0.10 : 0.11, 0.085, 0.10};
     for (int k = 0; k < 4; ++k) {
       const V offset = k == 0 ? leg.offset : V(0, -lengths[k - 1], 0);

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -31,6 +32,8 @@ bool SubjectCalibrationOptions::IsValid(std::string* error) const {
   if (!(min_length_m >= 0)) return fail("min_length_m must be >= 0");
   if (!(min_scale > 0 && min_scale < 1 && max_scale > 1))
     return fail("need 0 < min_scale < 1 < max_scale");
+  if (!(observable_ratio > 0 && observable_ratio <= 1))
+    return fail("observable_ratio must be in (0, 1]");
   if (max_iterations < 1) return fail("max_iterations must be >= 1");
   if (num_threads < 1) return fail("num_threads must be >= 1");
   return true;
@@ -132,6 +135,31 @@ namespace {
 
 using internal::ChainLink;
 
+// The name with its side replaced by '?': "lf_elbow" and "rf_elbow", "knee_l" and "knee_r"
+// give the same key; names without a side are their own.
+std::string MirrorKey(const std::string& name) {
+  const size_t n = name.size();
+  if (n > 2 && name[n - 2] == '_' && (name[n - 1] == 'l' || name[n - 1] == 'r'))
+    return name.substr(0, n - 1) + "?";
+  if (n > 3 && name[2] == '_' && (name[0] == 'l' || name[0] == 'r')) return "?" + name.substr(1);
+  return name;
+}
+
+// Per joint, the joint whose length scale it shares (itself when alone; -1 for the root).
+std::vector<int> ScaleGroups(const Skeleton& s, const SubjectCalibrationOptions& o) {
+  std::vector<int> group(s.joints.size(), -1);
+  std::map<std::string, int> first;
+  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
+    const Joint& j = s.joints[ji];
+    if (j.parent < 0) continue;
+    const std::string& base = o.share_segment_scale ? s.joints[j.parent].name : j.name;
+    const std::string key = (o.share_segment_scale ? "segment " : "joint ") +
+                            (o.mirror_symmetric ? MirrorKey(base) : base);
+    group[ji] = first.emplace(key, static_cast<int>(ji)).first->second;
+  }
+  return group;
+}
+
 int DistinctUsableMarkers(const Skeleton& s, const FrameObservations& f) {
   std::set<int> m;
   for (const auto& o : f.markers)
@@ -208,24 +236,40 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
     const Eigen::Quaterniond q = s.markers[m].rotation.normalized();
     rotations[m] = rotations0[m] = {q.x(), q.y(), q.z(), q.w()};
   }
-  // A joint's length is estimated when its offset is at least min_length_m and a tag sits on
-  // or below it.
-  std::vector<char> estimated(s.joints.size(), 0);
-  for (const auto& m : s.markers)
-    for (int ji : s.Chain(m.segment))
-      if (s.joints[ji].parent >= 0 &&
-          s.joints[ji].offset.norm() >= std::max(1e-9, options.min_length_m))
-        estimated[ji] = 1;
+  // Scale groups (subject_calibration.h). A group is estimated when one of its offsets is at
+  // least min_length_m long and a chosen frame sees a tag on or below one of its joints.
+  const std::vector<int> group = ScaleGroups(s, options);
+  std::vector<char> long_enough(s.joints.size(), 0);
+  for (size_t ji = 0; ji < s.joints.size(); ++ji)
+    if (group[ji] >= 0 && s.joints[ji].offset.norm() >= std::max(1e-9, options.min_length_m))
+      long_enough[group[ji]] = 1;
+  auto scale_of = [&](int ji) { return &scales[group[ji]]; };
 
   ceres::Problem::Options po;
   po.manifold_ownership = ceres::TAKE_OWNERSHIP;
   ceres::Problem problem(po);
   std::vector<std::vector<ChainLink>> chains;
-  for (const auto& m : s.markers) chains.push_back(internal::MakeChain(s, m.segment));
+  for (const auto& m : s.markers) {
+    chains.push_back(internal::MakeChain(s, m.segment));
+    const std::vector<int> chain = s.Chain(m.segment);
+    std::set<int> groups;
+    for (size_t k = 1; k < chain.size(); ++k)
+      if (!groups.insert(group[chain[k]]).second)
+        throw Error("subject calibration: joints of the chain to segment '" +
+                    s.joints[m.segment].name + "' share a length scale (mirror_symmetric?)");
+  }
+  std::vector<Eigen::Vector3d> bone_axis(s.joints.size(), Eigen::Vector3d::UnitY());
+  for (size_t ji = 0; ji < s.joints.size(); ++ji)
+    if (s.joints[ji].has_swing_twist_limit()) bone_axis[ji] = BoneAxis(s, static_cast<int>(ji));
+  // Euler hints of the socket limits, per frame and joint (read by the cost at every
+  // evaluation): the warm start's angles.
+  std::vector<std::vector<double>> hints(chosen.size(),
+                                         std::vector<double>(3 * s.joints.size(), 0.0));
   std::vector<char> marker_seen(s.markers.size(), 0);
   for (size_t fi = 0; fi < chosen.size(); ++fi) {
     const FrameObservations& f = frames[chosen[fi]];
-    internal::PoseToBlocks(s, layout, initial_poses[chosen[fi]], poses[fi].data());
+    const Eigen::VectorXd& q0 = initial_poses[chosen[fi]];
+    internal::PoseToBlocks(s, layout, q0, poses[fi].data());
     std::vector<std::vector<const MarkerObservation*>> by_marker(s.markers.size());
     for (const auto& o : f.markers)
       if (internal::Usable(s, o)) by_marker[o.marker].push_back(&o);
@@ -245,7 +289,7 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
       const std::vector<int> chain = s.Chain(mk.segment);
       std::vector<double*> blocks{poses[fi].data()};
       for (int ji : chain) blocks.push_back(poses[fi].data() + block_offset[ji]);
-      for (size_t k = 1; k < chain.size(); ++k) blocks.push_back(&scales[chain[k]]);
+      for (size_t k = 1; k < chain.size(); ++k) blocks.push_back(scale_of(chain[k]));
       blocks.push_back(positions[mi].data());
       blocks.push_back(rotations[mi].data());
       problem.AddResidualBlock(
@@ -254,12 +298,29 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
                                 std::sqrt(static_cast<double>(by_marker[mi].size()))),
           blocks);
     }
+    // Joint limits: bounds on hinge and saddle angles, the solver's soft Euler and swing-twist
+    // limits on sockets.
     for (size_t ji = 0; ji < s.joints.size(); ++ji) {
       double* b = poses[fi].data() + block_offset[ji];
       if (!problem.HasParameterBlock(b)) continue;
       const Joint& j = s.joints[ji];
       if (internal::IsQuaternionJoint(j.type)) {
         problem.SetManifold(b, new ceres::EigenQuaternionManifold);
+        if (j.parent < 0) continue;
+        const int o = s.dof_offset(static_cast<int>(ji));
+        for (int k = 0; k < 3 && o + k < q0.size(); ++k) hints[fi][3 * ji + k] = q0[o + k];
+        bool limited = false;
+        for (const auto& l : j.limits) limited = limited || l.upper - l.lower < 2 * M_PI - 1e-9;
+        if (limited)
+          problem.AddResidualBlock(
+              new internal::EulerLimitCost(j.order, j.limits, hints[fi].data() + 3 * ji,
+                                           internal::kLimitPenaltyWeight),
+              nullptr, b);
+        if (j.has_swing_twist_limit())
+          problem.AddResidualBlock(
+              internal::NewSwingTwistLimitCost(bone_axis[ji], j.swing_limit, j.twist_limit,
+                                               internal::kLimitPenaltyWeight),
+              nullptr, b);
       } else {
         for (int k = 0; k < RotationDofs(j.type); ++k) {
           problem.SetParameterLowerBound(b, k, j.limits[k].lower);
@@ -269,23 +330,27 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
     }
   }
   // Subject parameters: bounds, priors, or held constant.
-  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
-    double* b = &scales[ji];
-    if (!problem.HasParameterBlock(b)) {
-      estimated[ji] = 0;  // no chosen frame sees a tag on or below it
-      continue;
-    }
-    if (!estimated[ji]) {
+  std::vector<char> estimated(s.joints.size(), 0);
+  std::vector<double> prior_weight(s.joints.size(), 0.0);  // per group: w·sqrt(Σ L²)
+  for (size_t ji = 0; ji < s.joints.size(); ++ji)
+    if (group[ji] >= 0) prior_weight[group[ji]] += std::pow(s.joints[ji].offset.norm(), 2);
+  for (size_t g = 0; g < s.joints.size(); ++g) {
+    if (group[g] != static_cast<int>(g)) continue;  // not a group's representative
+    double* b = &scales[g];
+    if (!problem.HasParameterBlock(b)) continue;  // no chosen frame sees a tag below it
+    if (!long_enough[g]) {
       problem.SetParameterBlockConstant(b);
       continue;
     }
+    estimated[g] = 1;
     problem.SetParameterLowerBound(b, 0, options.min_scale);
     problem.SetParameterUpperBound(b, 0, options.max_scale);
-    if (options.length_prior_weight > 0)
-      problem.AddResidualBlock(
-          internal::NewLengthPriorCost(options.length_prior_weight * s.joints[ji].offset.norm()),
-          nullptr, b);
+    prior_weight[g] = options.length_prior_weight * std::sqrt(prior_weight[g]);
+    if (prior_weight[g] > 0)
+      problem.AddResidualBlock(internal::NewLengthPriorCost(prior_weight[g]), nullptr, b);
   }
+  for (size_t ji = 0; ji < s.joints.size(); ++ji)
+    if (group[ji] >= 0) estimated[ji] = estimated[group[ji]];
   for (size_t mi = 0; mi < s.markers.size(); ++mi) {
     if (!marker_seen[mi]) continue;
     double* p = positions[mi].data();
@@ -324,9 +389,41 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
   if (cs.termination_type == ceres::FAILURE)
     throw Error("subject calibration: Ceres failed: " + cs.message);
 
+  // Standard deviations of the estimated scales, and whether the data decided them.
+  std::vector<double> sigma(s.joints.size(), 0.0);
+  std::vector<char> observable(s.joints.size(), 0);
+  if (options.estimate_uncertainty) {
+    std::vector<std::pair<const double*, const double*>> pairs;
+    for (size_t g = 0; g < s.joints.size(); ++g)
+      if (estimated[g] && group[g] == static_cast<int>(g))
+        pairs.emplace_back(&scales[g], &scales[g]);
+    ceres::Covariance::Options co;
+    co.num_threads = options.num_threads;
+    co.algorithm_type = ceres::SPARSE_QR;
+    if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE))
+      co.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+    else
+      co.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
+    ceres::Covariance covariance(co);
+    const double dof = std::max(1, cs.num_residuals_reduced - cs.num_effective_parameters_reduced);
+    const double variance = 2 * cs.final_cost / dof;  // of one residual
+    if (!pairs.empty() && covariance.Compute(pairs, &problem)) {
+      for (size_t g = 0; g < s.joints.size(); ++g) {
+        if (!estimated[g] || group[g] != static_cast<int>(g)) continue;
+        double c = 0;
+        covariance.GetCovarianceBlock(&scales[g], &scales[g], &c);
+        sigma[g] = std::sqrt(std::max(c, 0.0) * variance);
+        // The prior alone would give 1 / prior_weight (in residual units).
+        observable[g] = std::sqrt(std::max(c, 0.0)) * prior_weight[g] < options.observable_ratio;
+      }
+      for (size_t ji = 0; ji < s.joints.size(); ++ji)
+        if (group[ji] >= 0) sigma[ji] = sigma[group[ji]], observable[ji] = observable[group[ji]];
+    }
+  }
+
   Skeleton out = templ;
   for (size_t ji = 0; ji < out.joints.size(); ++ji)
-    if (estimated[ji]) out.joints[ji].offset = templ.joints[ji].offset * scales[ji];
+    if (estimated[ji]) out.joints[ji].offset = templ.joints[ji].offset * scales[group[ji]];
   for (size_t mi = 0; mi < out.markers.size(); ++mi) {
     if (!marker_seen[mi]) continue;
     out.markers[mi].position =
@@ -342,8 +439,11 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
     for (int i : chosen) summary->frames_used.push_back(frames[i].frame);
     summary->length_scale.assign(s.joints.size(), 1.0);
     summary->length_estimated = estimated;
+    summary->length_group = group;
+    summary->length_sigma = sigma;
+    summary->length_observable = observable;
     for (size_t ji = 0; ji < s.joints.size(); ++ji)
-      if (estimated[ji]) summary->length_scale[ji] = scales[ji];
+      if (estimated[ji]) summary->length_scale[ji] = scales[group[ji]];
     summary->marker_shift_m.assign(s.markers.size(), 0.0);
     for (size_t mi = 0; mi < s.markers.size(); ++mi)
       summary->marker_shift_m[mi] = (out.markers[mi].position - templ.markers[mi].position).norm();

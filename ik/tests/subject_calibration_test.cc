@@ -81,6 +81,7 @@ TEST(SubjectCalibration, RecoversLengthsAndMarkers) {
   const auto initial = TemplatePoses(templ, take);
   SubjectCalibrationOptions o;
   o.frames = 30;
+  o.estimate_marker_rotation = true;  // the fixture turns its tags (held by default)
   SubjectCalibrationSummary sum;
   const Skeleton found = CalibrateSubject(templ, take.frames, initial, o, &sum);
   EXPECT_EQ(sum.frames_used.size(), 30u);
@@ -93,6 +94,15 @@ TEST(SubjectCalibration, RecoversLengthsAndMarkers) {
   // tags along it (the root's origin is a gauge, subject_calibration.h): within 3 %.
   EXPECT_LT(LengthError(found, truth, 1), 0.03) << found.joints[1].offset.norm();
   EXPECT_NEAR(sum.length_scale[2], 1.08, 0.011);
+  // Thigh and shank decided by the data, with standard deviations under 0.5 % (measured
+  // 0.1-0.2 %); the pelvis->hip offset, the gauge above, left to its prior (sigma 1.4 %).
+  for (int j = 2; j < 4; ++j) {
+    EXPECT_TRUE(sum.length_observable[j]) << "joint " << j;
+    EXPECT_GT(sum.length_sigma[j], 0) << "joint " << j;
+    EXPECT_LT(sum.length_sigma[j], 0.005) << "joint " << j;
+  }
+  EXPECT_FALSE(sum.length_observable[1]);
+  EXPECT_GT(sum.length_sigma[1], 2 * sum.length_sigma[2]);
   for (int j = 1; j < 4; ++j)  // the figures, for the record
     std::cout << "[ figures  ] " << templ.joints[j].name << ": template "
               << templ.joints[j].offset.norm() << " m, truth " << truth.joints[j].offset.norm()
@@ -138,6 +148,73 @@ TEST(SubjectCalibration, ExactTemplateStaysPut) {
   for (size_t m = 0; m < found.markers.size(); ++m)
     EXPECT_LT((found.markers[m].position - templ.markers[m].position).norm(), 0.0015)
         << "marker " << m;
+}
+
+// An ankle that never moves leaves the shank's length (the ankle's centre) to the prior: the
+// calibration says so, and the thigh (the knee moves) stays observable.
+TEST(SubjectCalibration, FlagsALengthThatThePosesDoNotDetermine) {
+  const Skeleton templ = MakeLeg();
+  Skeleton truth = templ;
+  truth.joints[2].offset *= 1.08;
+  truth.joints[3].offset *= 0.93;
+  std::mt19937 rng(21);
+  Take take;
+  const int ankle = templ.dof_offset(3);
+  for (int f = 0; f < 40; ++f) {
+    Eigen::VectorXd q = RandomPose(truth, &rng, Deg(10));
+    q[ankle] = Deg(10);
+    FrameObservations obs = Synthesize(truth, q, f);
+    testing::AddNoise(&obs, 0.001, &rng);
+    take.frames.push_back(obs);
+    take.truth.push_back(q);
+  }
+  SubjectCalibrationOptions o;
+  SubjectCalibrationSummary sum;
+  const Skeleton found = CalibrateSubject(templ, take.frames, TemplatePoses(templ, take), o, &sum);
+  ASSERT_EQ(sum.length_observable.size(), templ.joints.size());
+  EXPECT_TRUE(sum.length_observable[2]);
+  EXPECT_LT(LengthError(found, truth, 2), 0.01);
+  EXPECT_FALSE(sum.length_observable[3]);
+  EXPECT_GT(sum.length_sigma[3], 3 * sum.length_sigma[2]);
+}
+
+// Offsets that leave one segment share its scale (share_segment_scale): a chain whose
+// joints would share a scale twice is refused, and groups are as documented.
+TEST(SubjectCalibration, ScaleGroupsFollowTheSegments) {
+  const Skeleton templ = MakeLeg();
+  const Take take = MakeTake(templ, 12, 0.001, 4);
+  SubjectCalibrationOptions o;
+  SubjectCalibrationSummary sum;
+  CalibrateSubject(templ, take.frames, TemplatePoses(templ, take), o, &sum);
+  ASSERT_EQ(sum.length_group.size(), 4u);
+  EXPECT_EQ(sum.length_group[0], -1);
+  for (int j = 1; j < 4; ++j) EXPECT_EQ(sum.length_group[j], j);  // one child per segment
+  // Two hips on the pelvis: one group (the first hip's).
+  Skeleton two = templ;
+  Joint other = two.joints[1];
+  other.name = "hip_b";
+  other.offset = Eigen::Vector3d(-0.1, -0.08, 0);
+  two.joints.push_back(other);
+  for (const Marker& m : templ.markers) {
+    if (m.segment != 1) continue;
+    Marker c = m;
+    c.tag_id += 100;
+    c.segment = 4;
+    c.position.x() = -c.position.x();
+    two.markers.push_back(c);
+  }
+  two.Validate("two hips");
+  std::mt19937 rng(2);
+  std::vector<FrameObservations> frames;
+  std::vector<Eigen::VectorXd> poses;
+  for (int f = 0; f < 12; ++f) {
+    const Eigen::VectorXd q = RandomPose(two, &rng, Deg(10));
+    frames.push_back(Synthesize(two, q, f));
+    poses.push_back(q);
+  }
+  CalibrateSubject(two, frames, poses, o, &sum);
+  EXPECT_EQ(sum.length_group[4], 1);
+  EXPECT_EQ(sum.length_scale[4], sum.length_scale[1]);
 }
 
 TEST(SubjectCalibration, SelectsSpreadFramesWithEnoughTags) {

@@ -12,13 +12,27 @@
 //              + position prior    (marker_position_prior_weight · |p_m − p_template|)²
 //              + rotation prior    (marker_rotation_prior_weight · angle(q_template⁻¹ q_m))².
 //
+// Scale groups. A segment's size is one unknown: with share_segment_scale every offset leaving
+// a segment (its child joints' offsets, which keep their template directions) shares one
+// scale, and with mirror_symmetric a left segment shares it with its right mirror (names
+// "l?_…"/"r?_…" or "…_l"/"…_r"). A short offset (the horse's 5 cm from trunk to thorax) is
+// not observable on its own from a few degrees of motion at its joint; in a group it takes
+// the scale that its segment's longer offsets (the hips) determine.
+//
 // Observability. With a tag on both sides of a joint in varied poses, the joint centre (hence
 // the length of the offset to it, and the marker positions relative to it) is determined by
 // the relative motion of the two segments; a joint that barely moves in the chosen frames
 // leaves its centre (length) trading against the marker positions along the segment, and the
 // priors decide. Marker positions on the root segment are only defined up to the root pose
 // (a rigid shift of all of them is absorbed by the root translation): the prior fixes that
-// gauge. Offsets of joints with no tag on or below them are not observable: kept at 1.
+// gauge. A common rotation of all the tags of a segment is absorbed by its joint angles
+// (exactly so on a terminal segment about its joint's axes): estimating tag rotations turns
+// that gauge into joint-angle bias (15.7° on the horse's hind hoof), so they are held at the
+// template by default. Offsets of joints with no tag on or below them are not observable:
+// kept at 1. Each estimated scale gets a standard deviation from the covariance of the
+// solution (ceres::Covariance, residual variance from the final cost); a scale whose
+// deviation is less than observable_ratio of its prior's alone is "observable", the others
+// were decided by the prior.
 #pragma once
 
 #include <Eigen/Core>
@@ -39,12 +53,15 @@ struct SubjectCalibrationOptions {
   double length_prior_weight = 0.3;
   double marker_position_prior_weight = 0.3;
   double marker_rotation_prior_weight = 0.01;
-  bool estimate_marker_rotation = true;
+  bool estimate_marker_rotation = false;  // the gauge above
+  bool share_segment_scale = true;
+  bool mirror_symmetric = false;
   double min_scale = 0.6, max_scale = 1.6;  // bounds of every length scale
-  // Offsets shorter than this (metres) keep the template's length: a short offset, such as
-  // the horse's 5 cm from trunk to thorax, trades against its segment's tag placement (with a
-  // 10 %-off template it ran to max_scale, 47 % off the truth).
+  // A scale group whose offsets are all shorter than this (metres) keeps the template's
+  // length (alone, the horse's 5 cm trunk->thorax offset ran to max_scale, 47 % off).
   double min_length_m = 0.1;
+  bool estimate_uncertainty = true;  // length_sigma, length_observable
+  double observable_ratio = 0.5;
   int max_iterations = 100;
   int num_threads = 1;
   bool IsValid(std::string* error) const;
@@ -56,6 +73,11 @@ struct SubjectCalibrationSummary {
   std::vector<int> frames_used;      // frame numbers (FrameObservations::frame)
   std::vector<double> length_scale;  // per joint: found scale of its offset (1: root, fixed)
   std::vector<char> length_estimated;  // per joint: 1 when its scale was a free unknown
+  std::vector<int> length_group;       // per joint: the joint whose scale it shares (-1: none)
+  // Per joint with an estimated scale: the scale's standard deviation (fraction; 0 when not
+  // computed) and whether the data (not the prior) decided it.
+  std::vector<double> length_sigma;
+  std::vector<char> length_observable;
   std::vector<double> marker_shift_m;  // per marker: |p_found − p_template|
   std::string message;                 // Ceres' termination message
   std::string BriefReport() const;
