@@ -65,6 +65,7 @@ constexpr double kAnkleHeight = 0.07;     // ankle joint above the sole
 constexpr double kHeelBack = 0.06;        // the heel's edge behind the ankle
 constexpr double kToeFront = 0.16;        // the toe joint ahead of the ankle (at the sole)
 constexpr double kSoleClearance = 0.001;  // a planted sole's height
+constexpr double kToeBoxHeight = 0.045;   // the toe box's height at the toe line
 
 // Smoothstep (zero slopes at both ends) on [0, 1], clamped.
 double Smooth(double s) {
@@ -186,7 +187,7 @@ ik::Skeleton HumanSkeleton(const std::string& name) {
   s.name = name;
   s.tag_family = "tag36h11";
   // Trunk. Pelvis 0.30 x 0.20 x 0.20 around the root, lumbar (spine) 0.28 x 0.18 x 0.18,
-  // thorax (chest) 0.30 x 0.26 x 0.20, a collar-like neck, the head 0.16 x 0.20 x 0.19.
+  // thorax (chest) 0.30 x 0.23 x 0.20, a collar-like neck, the head 0.16 x 0.18 x 0.19.
   ik::Joint pelvis = MakeJointWithBox("pelvis", -1, ik::JointType::kFree, V::Zero(), V(0, 0, 0),
                                       V(0.30, 0.20, 0.20));
   pelvis.order = "yxz";  // heading, tilt (+: forwards), roll (+: the right side drops)
@@ -194,12 +195,15 @@ ik::Skeleton HumanSkeleton(const std::string& name) {
   s.joints.push_back(pelvis);  // 0
   s.joints.push_back(Socket("spine", 0, V(0, 0.08, 0), V(0, 0.09, 0), V(0.28, 0.18, 0.18),
                             LimitDeg(-25, 25), LimitDeg(-25, 45), LimitDeg(-30, 30)));  // 1
-  s.joints.push_back(Socket("chest", 1, V(0, 0.18, 0), V(0, 0.12, 0), V(0.30, 0.26, 0.20),
+  s.joints.push_back(Socket("chest", 1, V(0, 0.18, 0), V(0, 0.105, 0), V(0.30, 0.23, 0.20),
                             LimitDeg(-20, 20), LimitDeg(-20, 30), LimitDeg(-30, 30)));  // 2
   s.joints.push_back(Socket("neck", 2, V(0, 0.22, 0), V(0, 0.045, 0), V(0.13, 0.09, 0.13),
                             LimitDeg(-35, 35), LimitDeg(-40, 50), LimitDeg(-60, 60)));  // 3
-  s.joints.push_back(Saddle("head", 3, V(0, 0.09, 0), V(0, 0.095, 0.01), V(0.16, 0.20, 0.19), "xy",
+  s.joints.push_back(Saddle("head", 3, V(0, 0.09, 0), V(0, 0.105, 0.01), V(0.16, 0.18, 0.19), "xy",
                             LimitDeg(-40, 40), LimitDeg(-70, 70)));  // 4
+  // The chest box ends at the neck joint and the head box starts 1.5 cm above the neck's
+  // top, so that neither covers the neck's tags (the chest box used to hide their lower
+  // 3 cm, and the neck and head's split of the head's rotation was not observed).
   // Tags on the trunk: 12 cm front and back of pelvis and chest, 10 cm on the sides.
   AddTag(&s, 0, 0.12, V(0, 0, 0.10), Z, Y);
   AddTag(&s, 0, 0.12, V(0, 0, -0.10), -Z, Y);
@@ -213,10 +217,10 @@ ik::Skeleton HumanSkeleton(const std::string& name) {
   AddTag(&s, 2, 0.13, V(0, 0.12, -0.10), -Z, Y);
   AddTag(&s, 2, 0.10, V(0.15, 0.08, 0), X, Y);
   AddTag(&s, 2, 0.10, V(-0.15, 0.08, 0), -X, Y);
-  AddTag(&s, 3, 0.07, V(0, 0.045, 0.065), Z, Y);
-  AddTag(&s, 3, 0.07, V(0, 0.045, -0.065), -Z, Y);
-  AddTag(&s, 3, 0.07, V(0.065, 0.045, 0), X, Y);
-  AddTag(&s, 3, 0.07, V(-0.065, 0.045, 0), -X, Y);
+  AddTag(&s, 3, 0.07, V(0, 0.05, 0.065), Z, Y);
+  AddTag(&s, 3, 0.07, V(0, 0.05, -0.065), -Z, Y);
+  AddTag(&s, 3, 0.07, V(0.065, 0.05, 0), X, Y);
+  AddTag(&s, 3, 0.07, V(-0.065, 0.05, 0), -X, Y);
   AddTag(&s, 4, 0.12, V(0.08, 0.095, 0.01), X, Y);
   AddTag(&s, 4, 0.12, V(-0.08, 0.095, 0.01), -X, Y);
   AddTag(&s, 4, 0.12, V(0, 0.095, 0.105), Z, Y);
@@ -232,8 +236,10 @@ ik::Skeleton HumanSkeleton(const std::string& name) {
     s.joints.push_back(Socket("shoulder" + sfx, clav, V(side * 0.18, 0, 0), V(0, -0.15, 0),
                               V(0.10, 0.30, 0.10), Mirror(side, -20, 160), LimitDeg(-170, 60),
                               LimitDeg(-90, 90)));
-    s.joints.push_back(Hinge("elbow" + sfx, clav + 1, V(0, -0.325, 0), V(0, -0.125, 0),
-                             V(0.09, 0.25, 0.09), -X, LimitDeg(0, 150)));
+    // The forearm box stops 2.5 cm short of the wrist, the shank's 5 cm short of the ankle,
+    // so that a bent wrist or ankle does not cover the border of the hand's or foot's tags.
+    s.joints.push_back(Hinge("elbow" + sfx, clav + 1, V(0, -0.325, 0), V(0, -0.115, 0),
+                             V(0.09, 0.23, 0.09), -X, LimitDeg(0, 150)));
     s.joints.push_back(Saddle("wrist" + sfx, clav + 2, V(0, -0.255, 0), V(0, -0.085, 0),
                               V(0.04, 0.17, 0.10), "xz", LimitDeg(-70, 70), Mirror(side, -25, 35)));
     AddTag(&s, clav, 0.09, V(side * 0.09, 0.05, 0), Y, Z);
@@ -248,8 +254,11 @@ ik::Skeleton HumanSkeleton(const std::string& name) {
       AddTag(&s, seg, size, V(0, y, -hw), -Z, Y);
       AddTag(&s, seg, size, V(-side * hw, y, 0), -side * X, Y);
     }
-    AddTag(&s, clav + 3, 0.07, V(side * 0.02, -0.085, 0), side * X, Y);  // back of the hand
-    AddTag(&s, clav + 3, 0.07, V(-side * 0.02, -0.085, 0), -side * X, Y);
+    // The hand: a 9 cm plate on its back (the hanging hand's lateral face, which the ring's
+    // side cameras see face-on) and a 7 cm one on the palm, both 1.5 cm below the hand's
+    // centre, clear of the forearm.
+    AddTag(&s, clav + 3, 0.09, V(side * 0.02, -0.10, 0), side * X, Y);
+    AddTag(&s, clav + 3, 0.07, V(-side * 0.02, -0.10, 0), -side * X, Y);
   }
 
   // Legs: thigh, shank, foot (heel to the toe line), toes.
@@ -259,8 +268,8 @@ ik::Skeleton HumanSkeleton(const std::string& name) {
     s.joints.push_back(Socket("hip" + sfx, 0, V(side * kHipX, kPelvisToHipY, 0), V(0, -0.215, 0),
                               V(0.15, 0.40, 0.15), Mirror(side, -30, 45), LimitDeg(-120, 30),
                               LimitDeg(-45, 45)));
-    s.joints.push_back(Hinge("knee" + sfx, hip, V(0, -kThigh, 0), V(0, -0.215, 0),
-                             V(0.12, 0.38, 0.12), X, LimitDeg(0, 150)));
+    s.joints.push_back(Hinge("knee" + sfx, hip, V(0, -kThigh, 0), V(0, -0.2025, 0),
+                             V(0.12, 0.355, 0.12), X, LimitDeg(0, 150)));
     // The foot box: the sole kAnkleHeight below the ankle, from the heel's edge to the toe
     // line (the toe joint, modelled at the sole so that rolling over it does not slide).
     const double foot_len = kHeelBack + kToeFront;
@@ -269,8 +278,10 @@ ik::Skeleton HumanSkeleton(const std::string& name) {
                V(0, -kAnkleHeight + 0.045, 0.5 * (kToeFront - kHeelBack)), V(0.10, 0.09, foot_len),
                "xz", LimitDeg(-30, 50), Mirror(side, -25, 25));
     s.joints.push_back(ankle);
+    // The toes: the shoe's toe box, 4.5 cm high at the toe line.
     s.joints.push_back(Hinge("toe" + sfx, hip + 2, V(0, -kAnkleHeight, kToeFront),
-                             V(0, 0.015, 0.04), V(0.10, 0.03, 0.08), -X, LimitDeg(-20, 70)));
+                             V(0, 0.5 * kToeBoxHeight, 0.04), V(0.10, kToeBoxHeight, 0.08), -X,
+                             LimitDeg(-20, 70)));
     AddTag(&s, hip, 0.11, V(side * 0.075, -0.215, 0), side * X, Y);  // thigh: 11 cm
     AddTag(&s, hip, 0.11, V(0, -0.215, 0.075), Z, Y);
     AddTag(&s, hip, 0.11, V(0, -0.215, -0.075), -Z, Y);
@@ -284,7 +295,14 @@ ik::Skeleton HumanSkeleton(const std::string& name) {
     AddTag(&s, hip + 2, 0.07, V(-side * 0.05, fy, fz), -side * X, Y);
     AddTag(&s, hip + 2, 0.08, V(0, fy + 0.045, fz), Y, Z);
     AddTag(&s, hip + 2, 0.07, V(0, fy, -kHeelBack), -Z, Y);
-    AddTag(&s, hip + 3, 0.06, V(0, 0.03, 0.04), Y, Z);  // toes: 6 cm on top
+    // Toes: a 7.5 cm plate on a wedge on the toe box's top, facing forwards and up at 45°
+    // (level cameras see a flat top tag edge-on), its lower edge on the box's front top edge;
+    // 7 cm plates upright on the outer and inner sides, their lower edges at the sole.
+    const double toe_half = 0.5 * 0.075 * 10 / 8;  // half the plate (tag36h11: 10 of 8 cells)
+    const V toe_n = V(0, 1, 1).normalized(), toe_up = V(0, 1, -1).normalized();
+    AddTag(&s, hip + 3, 0.075, V(0, kToeBoxHeight, 0.08) + toe_half * toe_up, toe_n, toe_up);
+    AddTag(&s, hip + 3, 0.07, V(side * 0.05, 0.5 * 0.07 * 10 / 8, 0.045), side * X, Y);
+    AddTag(&s, hip + 3, 0.07, V(-side * 0.05, 0.5 * 0.07 * 10 / 8, 0.045), -side * X, Y);
   }
   s.Validate("scene '" + name + "'");
   return s;
