@@ -38,7 +38,7 @@ if(MUYBRIDGE_BUILD_TESTS)
     find_program(MUYBRIDGE_NODE node)
     set(_data ${PROJECT_SOURCE_DIR}/../shared/data)
     set(_run_node ${PROJECT_SOURCE_DIR}/retarget/tests/run_node.cmake)
-    foreach(_case "fox|horse-gallop|${_data}/gltf/Fox.glb|play_textured|0.10"
+    foreach(_case "fox|horse-gallop|${_data}/gltf/Fox.glb|play_textured|0.05"
                   "cmu|human-walk|${_data}/bvh/cmu_131_01.bvh|play|0.05")
       string(REPLACE "|" ";" _case "${_case}")
       list(GET _case 0 _name)

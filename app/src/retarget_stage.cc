@@ -74,6 +74,8 @@ json RunRetarget(const fs::path& dir, const RetargetStageOptions& options) {
   retarget::RetargetOptions ro;
   ro.in_place = options.in_place;
   ro.plant = options.plant;
+  if (target.rest_ground_y) ro.target_ground_y = *target.rest_ground_y;
+  ro.target_soles = target.soles;
   retarget::RetargetSummary summary;
   const ik::Motion out =
       retarget::RetargetMotion(source, motion, target.skeleton, map, ro, &summary);

@@ -54,9 +54,12 @@ int main(int argc, char** argv) {
     for (const fs::path& folder : rt::MapSearchPath())
       if ((map = rt::FindMap(folder, scene.subject, target.skeleton, &chosen))) break;
     if (!map) throw muybridge::Error(target_file, "no shipped map fits scene " + scene.subject.name);
+    rt::RetargetOptions options;
+    if (target.rest_ground_y) options.target_ground_y = *target.rest_ground_y;
+    options.target_soles = target.soles;
     rt::RetargetSummary summary;
     const muybridge::ik::Motion moved =
-        rt::RetargetMotion(scene.subject, motion, target.skeleton, *map, {}, &summary);
+        rt::RetargetMotion(scene.subject, motion, target.skeleton, *map, options, &summary);
     if (target.kind == rt::TargetKind::kGltf)
       rt::WriteGltfTarget(out, target, moved, "retarget");
     else

@@ -31,11 +31,12 @@ double RestHeight(const ik::Skeleton& s, int j) {
   return w[j].p.y() - lowest;
 }
 
-// Height of joint `j` above the ground the rest pose stands on: the lowest of its joints
-// and of the corners of its bodies (a hoof's box reaches below the fetlock joint; a skin
-// without bodies stands on its lowest joint, as a glTF character's root on the ground).
-double StandingHeight(const ik::Skeleton& s, int j) {
+// Height of joint `j` above the ground the rest pose stands on: `ground_y` when given (a
+// glTF character's lowest skinned vertex), else the lowest of its joints and of the corners
+// of its bodies (a hoof's box reaches below the fetlock joint).
+double StandingHeight(const ik::Skeleton& s, int j, double ground_y) {
   const auto w = ik::ComputeWorldFrames(s, RestDofs(s));
+  if (std::isfinite(ground_y)) return w[j].p.y() - ground_y;
   double lowest = w[j].p.y();
   for (size_t k = 0; k < w.size(); ++k) {
     lowest = std::min(lowest, w[k].p.y());
@@ -121,6 +122,15 @@ struct PlantCost {
   std::vector<int> feet;               // joint indices
   std::vector<Eigen::Vector3d> goals;  // per foot
   std::vector<double> weights;         // per foot (plant weight × blend)
+  // Feet levelled: the local direction that points up in the rest pose (up_local, per
+  // joint in `levels`) is pulled onto world up with its weight (level weight × blend).
+  std::vector<int> levels;
+  std::vector<Eigen::Vector3d> up_local;
+  std::vector<double> level_weights;
+  // Sole points (joint, point in its link frame) kept from going below the ground (y = 0):
+  // a one-sided residual, `floor_weight` per metre below.
+  std::vector<std::pair<int, Eigen::Vector3d>> soles;
+  double floor_weight = 0;
   double motion_weight;
 
   template <typename T>
@@ -134,6 +144,15 @@ struct PlantCost {
     for (size_t f = 0; f < feet.size(); ++f)
       for (int k = 0; k < 3; ++k)
         residuals[r++] = T(weights[f]) * (w[feet[f]].p[k] - T(goals[f][k]));
+    for (size_t f = 0; f < levels.size(); ++f) {
+      const Eigen::Matrix<T, 3, 1> up = w[levels[f]].R * up_local[f].cast<T>();
+      for (int k = 0; k < 3; ++k)
+        residuals[r++] = T(level_weights[f]) * (up[k] - T(k == 1 ? 1.0 : 0.0));
+    }
+    for (const auto& [joint, point] : soles) {
+      const T y = (w[joint].p + w[joint].R * point.template cast<T>())[1];
+      residuals[r++] = y < T(0) ? T(floor_weight) * y : T(0);
+    }
     for (size_t i = 0; i < free.size(); ++i)
       residuals[r++] = T(motion_weight) * (parameters[0][i] - T(base[free[i]]));
     return true;
@@ -153,6 +172,8 @@ bool RetargetOptions::IsValid(std::string* error) const {
   if (min_contact_frames < 1) return fail("min_contact_frames must be at least 1");
   if (plant_chain < 1) return fail("plant_chain must be at least 1");
   if (!(plant_weight > 0) || !(motion_weight > 0)) return fail("weights must be positive");
+  if (!(level_weight >= 0) || !std::isfinite(level_weight))
+    return fail("level_weight must be 0 (off) or positive");
   if (blend_frames < 0) return fail("blend_frames must not be negative");
   if (!(root_scale >= 0) || !std::isfinite(root_scale))
     return fail("root_scale must be 0 (hip heights) or positive");
@@ -292,7 +313,10 @@ std::vector<std::pair<int, int>> DetectContacts(const ik::Skeleton& s, const ik:
     }
     int j = i;
     while (j + 1 < n && contact[j + 1]) ++j;
-    if (j - i + 1 >= options.min_contact_frames) intervals.emplace_back(i, j);
+    // A run cut by the clip's start or end may be a contact that began before it or goes on
+    // after it: it counts however short (a hoof touching down in the last frame).
+    if (j - i + 1 >= options.min_contact_frames || i == 0 || j == n - 1)
+      intervals.emplace_back(i, j);
     i = j + 1;
   }
   return intervals;
@@ -508,7 +532,7 @@ ik::Motion RetargetMotion(const ik::Skeleton& source, const ik::Motion& source_m
       for (size_t i = 0; i < ys.size(); ++i)
         ys[i] = ik::ComputeWorldFrames(source, m.poses[i])[source_foot].p.y();
       const double lowest = *std::min_element(ys.begin(), ys.end());
-      const double standing = StandingHeight(target, target_feet[f]);
+      const double standing = StandingHeight(target, target_feet[f], options.target_ground_y);
       for (const auto& [a, b] : contacts[f])
         for (int i = a; i <= b; ++i) {
           ground_height[f][i] = standing + sum.root_scale * (ys[i] - lowest);
@@ -576,13 +600,40 @@ ik::Motion RetargetMotion(const ik::Skeleton& source, const ik::Motion& source_m
       cost->skeleton = &target;
       cost->base = out.poses[i];
       cost->motion_weight = options.motion_weight;
+      cost->floor_weight = options.plant_weight;
       std::set<int> dofs;
+      const auto w = ik::ComputeWorldFrames(target, out.poses[i]);
       for (int f = 0; f < nf; ++f) {
-        if (weight[f][i] <= 0) continue;
-        cost->feet.push_back(target_feet[f]);
-        cost->goals.push_back(goal[f][i]);
-        cost->weights.push_back(options.plant_weight);
-        for (int j : chains[f]) {
+        const int foot = target_feet[f];
+        const bool has_dofs = ik::RotationDofs(target.joints[foot].type) > 0;
+        const std::vector<Eigen::Vector3d>* sole =
+            static_cast<int>(options.target_soles.size()) > foot &&
+                    !options.target_soles[foot].empty()
+                ? &options.target_soles[foot]
+                : nullptr;
+        const bool below =
+            sole && std::any_of(sole->begin(), sole->end(), [&](const Eigen::Vector3d& p) {
+              return (w[foot].p + w[foot].R * p).y() < 0;
+            });
+        if (weight[f][i] <= 0 && !below) continue;
+        std::vector<int> moving = chains[f];
+        if (weight[f][i] > 0) {
+          cost->feet.push_back(foot);
+          cost->goals.push_back(goal[f][i]);
+          cost->weights.push_back(options.plant_weight);
+          if (options.level_weight > 0 && has_dofs) {
+            cost->levels.push_back(foot);
+            cost->up_local.push_back(wt0[foot].R.transpose() * Eigen::Vector3d::UnitY());
+            cost->level_weights.push_back(options.level_weight * weight[f][i]);
+            moving.push_back(foot);
+          }
+        }
+        if (sole) {
+          for (const auto& p : *sole) cost->soles.emplace_back(foot, p);
+          if (has_dofs && std::find(moving.begin(), moving.end(), foot) == moving.end())
+            moving.push_back(foot);
+        }
+        for (int j : moving) {
           const int o = target.dof_offset(j);
           for (int d = 0; d < ik::RotationDofs(target.joints[j].type); ++d) dofs.insert(o + d);
         }
@@ -596,7 +647,8 @@ ik::Motion RetargetMotion(const ik::Skeleton& source, const ik::Motion& source_m
       for (size_t k = 0; k < x.size(); ++k) x[k] = out.poses[i][cost->free[k]];
       auto* function = new ceres::DynamicAutoDiffCostFunction<PlantCost, 8>(cost);
       function->AddParameterBlock(static_cast<int>(x.size()));
-      function->SetNumResiduals(static_cast<int>(3 * cost->feet.size() + x.size()));
+      function->SetNumResiduals(static_cast<int>(3 * cost->feet.size() + 3 * cost->levels.size() +
+                                                 cost->soles.size() + x.size()));
       const std::vector<int> free = cost->free;
       ceres::Problem problem;
       problem.AddResidualBlock(function, nullptr, x.data());

@@ -9,17 +9,19 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <limits>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "export_common.h"
+#include "gltf_animation.h"
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/retarget/bvh.h"
-#include "export_common.h"
-#include "gltf_animation.h"
 
 namespace muybridge::retarget {
 namespace {
@@ -27,6 +29,7 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr double kCentimetreRestHeight = 10;  // units: a taller rest pose is in centimetres
+constexpr size_t kSolePoints = 64;            // body points kept per joint
 
 std::string LowerExtension(const fs::path& p) {
   std::string e = p.extension().string();
@@ -82,6 +85,172 @@ Trs NodeTrs(const tinygltf::Node& n) {
     trs.t = Eigen::Vector3d(n.translation[0], n.translation[1], n.translation[2]);
   if (n.scale.size() == 3) trs.s = std::cbrt(std::abs(n.scale[0] * n.scale[1] * n.scale[2]));
   return trs;
+}
+
+// A node's local transform as a 4×4 matrix (non-uniform scale kept).
+Eigen::Matrix4d NodeMatrix(const tinygltf::Node& n) {
+  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+  if (n.matrix.size() == 16) {
+    for (int c = 0; c < 4; ++c)
+      for (int r = 0; r < 4; ++r) m(r, c) = n.matrix[4 * c + r];  // column-major
+    return m;
+  }
+  Eigen::Vector3d scale = Eigen::Vector3d::Ones();
+  if (n.scale.size() == 3) scale = Eigen::Vector3d(n.scale[0], n.scale[1], n.scale[2]);
+  const Trs trs = NodeTrs(n);
+  m.topLeftCorner<3, 3>() = trs.r.toRotationMatrix() * scale.asDiagonal();
+  m.topRightCorner<3, 1>() = trs.t;
+  return m;
+}
+
+// Element `i` of an accessor as up to four doubles (normalized integers scaled to [0, 1]);
+// false when the accessor or its view does not hold it. With `components_per_element` (16
+// for a MAT4), `i` counts groups of four components inside the elements (a column).
+bool AccessorElement(const tinygltf::Model& model, const tinygltf::Accessor& a, size_t i,
+                     Eigen::Vector4d* out, int components_per_element = 0) {
+  if (a.bufferView < 0 || a.bufferView >= static_cast<int>(model.bufferViews.size())) return false;
+  const tinygltf::BufferView& view = model.bufferViews[a.bufferView];
+  if (view.buffer < 0 || view.buffer >= static_cast<int>(model.buffers.size())) return false;
+  const int per_element = components_per_element > 0 ? components_per_element
+                                                     : tinygltf::GetNumComponentsInType(a.type);
+  const int components = std::min(per_element, 4);
+  const int size = tinygltf::GetComponentSizeInBytes(a.componentType);
+  const size_t groups = static_cast<size_t>(per_element / components);
+  if (components < 1 || size <= 0 || i >= a.count * groups) return false;
+  const size_t stride = view.byteStride > 0 ? view.byteStride : size_t(per_element * size);
+  const size_t at =
+      view.byteOffset + a.byteOffset + (i / groups) * stride + (i % groups) * components * size;
+  const std::vector<unsigned char>& data = model.buffers[view.buffer].data;
+  if (at + size_t(components * size) > data.size() ||
+      at + size_t(components * size) > view.byteOffset + view.byteLength)
+    return false;
+  out->setZero();
+  for (int c = 0; c < components; ++c) {
+    const unsigned char* b = data.data() + at + c * size;
+    double v = 0;
+    switch (a.componentType) {
+      case TINYGLTF_COMPONENT_TYPE_FLOAT: {
+        float f;
+        std::memcpy(&f, b, 4);
+        v = f;
+        break;
+      }
+      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE:
+        v = a.normalized ? b[0] / 255.0 : b[0];
+        break;
+      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: {
+        uint16_t u;
+        std::memcpy(&u, b, 2);
+        v = a.normalized ? u / 65535.0 : u;
+        break;
+      }
+      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT: {
+        uint32_t u;
+        std::memcpy(&u, b, 4);
+        v = u;
+        break;
+      }
+      default:
+        return false;
+    }
+    (*out)[c] = v;
+  }
+  return true;
+}
+
+// The vertices of the skin's meshes in the rest pose (file units, world), placed by linear
+// blend skinning from the nodes' rest transforms, grouped by the skin joint that weighs most
+// on each; empty when the skin has no mesh that can be read.
+std::vector<std::vector<Eigen::Vector3d>> SkinnedRestVertices(const tinygltf::Model& model,
+                                                              int skin_index) {
+  const tinygltf::Skin& skin = model.skins[skin_index];
+  const int num_nodes = static_cast<int>(model.nodes.size());
+  std::vector<int> parent(num_nodes, -1);
+  for (int i = 0; i < num_nodes; ++i)
+    for (int c : model.nodes[i].children)
+      if (c >= 0 && c < num_nodes) parent[c] = i;
+  // Per skin joint, world_from_mesh in the rest pose: its node's world transform times its
+  // inverse bind matrix.
+  const size_t nj = skin.joints.size();
+  std::vector<Eigen::Matrix4d> skinning(nj);
+  const tinygltf::Accessor* ibm =
+      skin.inverseBindMatrices >= 0 &&
+              skin.inverseBindMatrices < static_cast<int>(model.accessors.size())
+          ? &model.accessors[skin.inverseBindMatrices]
+          : nullptr;
+  std::vector<std::vector<Eigen::Vector3d>> by_joint(nj);
+  if (ibm && (ibm->type != TINYGLTF_TYPE_MAT4 || ibm->count < nj)) return {};
+  for (size_t k = 0; k < nj; ++k) {
+    Eigen::Matrix4d g = Eigen::Matrix4d::Identity();
+    for (int n = skin.joints[k]; n >= 0; n = parent[n]) g = NodeMatrix(model.nodes[n]) * g;
+    Eigen::Matrix4d inverse_bind = Eigen::Matrix4d::Identity();
+    for (int c = 0; ibm && c < 4; ++c) {
+      Eigen::Vector4d column;
+      if (!AccessorElement(model, *ibm, 4 * k + c, &column, 16)) return {};
+      inverse_bind.col(c) = column;
+    }
+    skinning[k] = g * inverse_bind;
+  }
+  for (const tinygltf::Node& node : model.nodes) {
+    if (node.skin != skin_index || node.mesh < 0 ||
+        node.mesh >= static_cast<int>(model.meshes.size()))
+      continue;
+    for (const tinygltf::Primitive& prim : model.meshes[node.mesh].primitives) {
+      const auto pos = prim.attributes.find("POSITION");
+      const auto joints = prim.attributes.find("JOINTS_0");
+      const auto weights = prim.attributes.find("WEIGHTS_0");
+      const int na = static_cast<int>(model.accessors.size());
+      auto valid = [&](const auto& it) {
+        return it != prim.attributes.end() && it->second >= 0 && it->second < na;
+      };
+      if (!valid(pos) || !valid(joints) || !valid(weights)) continue;
+      const tinygltf::Accessor& pa = model.accessors[pos->second];
+      const tinygltf::Accessor& ja = model.accessors[joints->second];
+      const tinygltf::Accessor& wa = model.accessors[weights->second];
+      for (size_t v = 0; v < pa.count; ++v) {
+        Eigen::Vector4d p, jv, wv;
+        if (!AccessorElement(model, pa, v, &p) || !AccessorElement(model, ja, v, &jv) ||
+            !AccessorElement(model, wa, v, &wv))
+          break;
+        p[3] = 1;
+        Eigen::Vector4d skinned = Eigen::Vector4d::Zero();
+        int dominant = -1;
+        for (int c = 0; c < 4; ++c) {
+          const int k = static_cast<int>(jv[c]);
+          if (!(wv[c] > 0) || k < 0 || k >= static_cast<int>(nj)) continue;
+          skinned += wv[c] * (skinning[k] * p);
+          if (dominant < 0 || wv[c] > wv[dominant]) dominant = c;
+        }
+        if (dominant < 0 || !(std::abs(skinned[3]) > 1e-12)) continue;
+        by_joint[static_cast<int>(jv[dominant])].push_back(skinned.head<3>() / skinned[3]);
+      }
+    }
+  }
+  return by_joint;
+}
+
+// A joint's body points in its link frame: its vertices, thinned to at most `max_points`
+// spread over them (each next the one farthest from those kept, from the lowest in the rest
+// pose), so that whichever way the joint turns its lowest points are among them.
+std::vector<Eigen::Vector3d> BodyPoints(const std::vector<Eigen::Vector3d>& world_points,
+                                        const ik::Frame<double>& world_from_link,
+                                        size_t max_points) {
+  std::vector<Eigen::Vector3d> kept;
+  if (world_points.empty()) return kept;
+  std::vector<double> distance(world_points.size(), 1e300);
+  size_t next = 0;
+  for (size_t i = 1; i < world_points.size(); ++i)
+    if (world_points[i].y() < world_points[next].y()) next = i;
+  while (kept.size() < std::min(max_points, world_points.size())) {
+    const Eigen::Vector3d p = world_points[next];
+    kept.push_back(world_from_link.R.transpose() * (p - world_from_link.p));
+    for (size_t i = 0; i < world_points.size(); ++i)
+      distance[i] = std::min(distance[i], (world_points[i] - p).norm());
+    next =
+        static_cast<size_t>(std::max_element(distance.begin(), distance.end()) - distance.begin());
+    if (distance[next] < 1e-9) break;
+  }
+  return kept;
 }
 
 Target ReadGltfTarget(const fs::path& path) {
@@ -180,6 +349,20 @@ Target ReadGltfTarget(const fs::path& path) {
   for (const auto& f : w) lo = std::min(lo, f.p.y()), hi = std::max(hi, f.p.y());
   target.metres_per_unit = hi - lo > kCentimetreRestHeight ? 0.01 : 1.0;
   for (auto& j : s.joints) j.offset *= target.metres_per_unit;
+  // The skeleton's rest frames (every DOF zero) are the nodes' world frames, scaled.
+  const auto vertices = SkinnedRestVertices(model, static_cast<int>(skin_index));
+  if (!vertices.empty()) {
+    const auto rest_frames = ik::ComputeWorldFrames(s, Eigen::VectorXd::Zero(s.num_dofs()));
+    target.soles.resize(s.joints.size());
+    for (size_t k = 0; k < vertices.size(); ++k) {
+      std::vector<Eigen::Vector3d> points = vertices[k];
+      for (auto& p : points) p *= target.metres_per_unit;
+      for (const auto& p : points)
+        target.rest_ground_y = std::min(target.rest_ground_y.value_or(p.y()), p.y());
+      const int joint = joint_of_node.at(skin.joints[k]);
+      target.soles[joint] = BodyPoints(points, rest_frames[joint], kSolePoints);
+    }
+  }
   s.Validate(path.string());
   return target;
 }

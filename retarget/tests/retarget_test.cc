@@ -310,6 +310,54 @@ TEST(Retarget, GroundAlignmentSetsATargetOnItsFeet) {
   EXPECT_LT(planted_summary.foot_skate_mm, 1.0);
 }
 
+// The planted ankle of the leg above tilts with the shank as the hip passes over it (about
+// ±15°). Planting turns it level during the contact (its up direction within 1° of world
+// up), and keeps a sole point 5 cm below and 12 cm ahead of the ankle (a paw's toes, the
+// rest pose's lowest point: target_ground_y) above the ground in every frame (1 mm);
+// without levelling and soles the ankle tilts more than 5° and the toes dig in.
+TEST(Retarget, PlantedFeetStandLevelAndAboveTheGround) {
+  const PlantedLeg leg = MakePlantedLeg();
+  JointMap map = MatchByName(leg.s, leg.s);
+  map.feet = {{"ankle", "ankle"}};
+  const int ankle = leg.s.Find("ankle");
+  const Eigen::Vector3d toes(0, -0.05, 0.12);
+  const auto contacts = DetectContacts(leg.s, leg.m, ankle, RetargetOptions{});
+  ASSERT_EQ(contacts.size(), 1u);
+  // Largest tilt of the ankle over the contact (degrees) and lowest toe height (metres).
+  auto measure = [&](const ik::Motion& out) {
+    double tilt = 0, lowest = 1e300;
+    for (size_t i = 0; i < out.poses.size(); ++i) {
+      const ik::Frame<double> f = ik::ComputeWorldFrames(leg.s, out.poses[i])[ankle];
+      lowest = std::min(lowest, (f.p + f.R * toes).y());
+      if (static_cast<int>(i) >= contacts[0].first && static_cast<int>(i) <= contacts[0].second)
+        tilt =
+            std::max(tilt, std::acos(std::clamp((f.R * Eigen::Vector3d::UnitY()).y(), -1.0, 1.0)) *
+                               180 / M_PI);
+    }
+    return std::make_pair(tilt, lowest);
+  };
+  RetargetOptions options;
+  // The rest pose (every DOF zero, the ankle 0.8 m below the pelvis, unrotated) stands on
+  // its toes.
+  options.target_ground_y =
+      ik::ComputeWorldFrames(leg.s, Eigen::VectorXd::Zero(leg.s.num_dofs()))[ankle].p.y() +
+      toes.y();
+  options.level_weight = 0;
+  const auto loose = measure(RetargetMotion(leg.s, leg.m, leg.s, map, options, nullptr));
+  EXPECT_GT(loose.first, 5.0);
+  EXPECT_LT(loose.second, -0.01);
+
+  options.level_weight = RetargetOptions{}.level_weight;
+  options.target_soles.assign(leg.s.joints.size(), {});
+  options.target_soles[ankle] = {toes};
+  RetargetSummary summary;
+  const auto level = measure(RetargetMotion(leg.s, leg.m, leg.s, map, options, &summary));
+  EXPECT_LT(level.first, 1.0);
+  EXPECT_GT(level.second, -1e-3);
+  EXPECT_LT(summary.foot_skate_mm, 1.0);
+  EXPECT_EQ(summary.joint_limit_violations.value_or(-1), 0);
+}
+
 // Resampled from 30 to 60 fps onto the same skeleton: every second output frame is a
 // source frame (1e-6 rad), the others lie between their neighbours.
 TEST(Retarget, ResamplingKeepsTheSourceFrames) {

@@ -8,6 +8,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -39,6 +40,26 @@ TEST(Target, FoxSkinBecomesAMetreSkeleton) {
   // Left is +x (the Fox faces +z, as the project's subjects).
   EXPECT_GT(w[t.skeleton.Find("b_LeftLeg01_015")].p.x(), 0.0);
   EXPECT_GT(w[t.skeleton.Find("b_Head_05")].p.z(), w[hip].p.z());
+
+  // The skinned mesh in the rest pose: its lowest vertex is the ground the Fox stands on,
+  // at or below its lowest joint (the paw pads below the toe joints), and every paw carries
+  // body points whose lowest is on that ground (1 mm).
+  ASSERT_TRUE(t.rest_ground_y.has_value());
+  double lowest_joint = 1e300;
+  for (const auto& f : w) lowest_joint = std::min(lowest_joint, f.p.y());
+  EXPECT_LE(*t.rest_ground_y, lowest_joint + 1e-9);
+  EXPECT_GT(*t.rest_ground_y, lowest_joint - 0.05);
+  ASSERT_EQ(t.soles.size(), t.skeleton.joints.size());
+  for (const char* paw :
+       {"b_LeftHand_011", "b_RightHand_08", "b_LeftFoot02_018", "b_RightFoot02_022"}) {
+    const int j = t.skeleton.Find(paw);
+    ASSERT_GE(j, 0) << paw;
+    ASSERT_FALSE(t.soles[j].empty()) << paw;
+    EXPECT_LE(t.soles[j].size(), 64u);
+    double low = 1e300;
+    for (const auto& p : t.soles[j]) low = std::min(low, (w[j].p + w[j].R * p).y());
+    EXPECT_NEAR(low, *t.rest_ground_y, 1e-3) << paw;
+  }
 }
 
 TEST(Target, FoxOutputKeepsItsFileAndAddsTheAnimationFirst) {

@@ -29,12 +29,15 @@
 // leg (the chain from the foot's parent up, at most `plant_chain` joints, stopping at the
 // joint mapped from the source root and at any joint with several children) whose other
 // residuals keep the DOFs close to the transferred ones (minimal motion), within the
-// limits; it eases in and out over `blend_frames`.
+// limits; it eases in and out over `blend_frames`. The same IK turns the foot itself level
+// (RetargetOptions::level_weight), and in any frame keeps the foot's sole points above the
+// ground (RetargetOptions::target_soles).
 #pragma once
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <optional>
 #include <string>
@@ -84,7 +87,7 @@ struct RetargetOptions {
   // Contact detection on the source feet (metres, metres per second).
   double contact_height = 0.05;  // above the foot's lowest height in the clip
   double contact_speed = 0.5;    // horizontal speed
-  int min_contact_frames = 2;    // shorter runs are not contacts
+  int min_contact_frames = 2;    // shorter runs are not contacts (but at the clip's ends)
   // A source moving in place (its low feet sliding together, faster than contact_speed:
   // a treadmill, a take whose rig cannot follow the subject) is first moved into the frame
   // of that moving ground, so that it travels and its contacts are found (retarget.cc).
@@ -92,6 +95,11 @@ struct RetargetOptions {
   int plant_chain = 4;         // joints of the leg the foot IK may move (from the foot up)
   double plant_weight = 1000;  // residual weight of the foot position, per metre
   double motion_weight = 1;    // residual weight of a DOF's change, per radian
+  // During a contact the planted foot is also turned level (its rest-pose up direction
+  // onto world up, as it stands in the target's rest pose), easing in and out with the
+  // plant: a fox's paw planted for a horse's fetlock would otherwise tilt with the horse's
+  // pastern and put its toes into the ground. Residual weight per radian; 0: off.
+  double level_weight = 10;
   int blend_frames = 3;        // frames on each side of a contact over which IK eases in/out
   // Root position scale; 0: the ratio of leg lengths (or hip heights, without feet).
   double root_scale = 0;
@@ -103,6 +111,15 @@ struct RetargetOptions {
   // other angles than the source's, or whose foot joints sit elsewhere on the foot, floats
   // above the ground or sinks into it.
   bool align_ground = true;
+  // Where the target's rest pose (every DOF zero) meets the ground, as a world y in metres
+  // (a glTF character's lowest skinned vertex: Target::rest_ground_y); NaN: its lowest joint
+  // or body corner.
+  double target_ground_y = std::numeric_limits<double>::quiet_NaN();
+  // Per target joint (or empty): points of its body in its link frame (metres) that must not
+  // go below the ground, a glTF character's paw pads (Target::soles). With planting on, a
+  // foot whose sole would dip into the ground in any frame is lifted by the same IK (a
+  // one-sided residual of plant_weight per metre below).
+  std::vector<std::vector<Eigen::Vector3d>> target_soles;
   bool IsValid(std::string* error) const;
 };
 

@@ -5,6 +5,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,13 @@ struct Target {
   Eigen::Quaterniond parent_rotation = Eigen::Quaterniond::Identity();
   Eigen::Vector3d parent_translation = Eigen::Vector3d::Zero();  // file units
   double parent_scale = 1;
+  // glTF only: where the skinned mesh's lowest point is in the rest pose (metres, world y,
+  // every DOF zero), which is where the character's ground is (RetargetOptions).
+  std::optional<double> rest_ground_y;
+  // glTF only, per skeleton joint (or empty): points of the mesh it carries (the vertices
+  // it weighs most on, at most 64 spread over them; link frame, metres), which the
+  // retargeting keeps above the ground on the feet (RetargetOptions::target_soles).
+  std::vector<std::vector<Eigen::Vector3d>> soles;
 };
 
 // By extension: .glb/.gltf (the first skin with the most joints; joints = the skin's
