@@ -172,8 +172,9 @@ int main(int argc, char** argv) {
   solve
       ->add_option(
           "--fit", solve_opt.fit,
-          "markers (fit to the triangulated markers; default: 20x faster) | 2d (fit to the 2D tag "
-          "corners through the cameras; a tag seen by one camera counts)")
+          "hybrid (default: the triangulated markers plus the rays of the corners one camera "
+          "saw) | markers (the triangulated markers only) | 2d (the 2D tag corners through the "
+          "cameras; 20x slower)")
       ->capture_default_str();
   solve
       ->add_option(

@@ -8,6 +8,7 @@
 
 #include "muybridge/capture/io.h"
 #include "muybridge/capture/take.h"
+#include "muybridge/ik/fit2d.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/ik/motion.h"
 #include "muybridge/ik/smoothing.h"
@@ -181,6 +182,7 @@ void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOpt
   WriteStageRecord(dir, "track",
                    {{"decode_s", summary.timing.decode_s},
                     {"detect_s", summary.timing.detect_s},
+                    {"detect_cpu_s", summary.timing.detect_cpu_s},
                     {"full_frame_s", summary.timing.full_frame_s},
                     {"roi_s", summary.timing.roi_s},
                     {"flow_s", summary.timing.flow_s},
@@ -201,6 +203,7 @@ void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOpt
                       {"replaced_tracked", guided.replaced_tracked},
                       {"decode_s", guided.decode_s},
                       {"search_s", guided.search_s},
+                      {"search_cpu_s", guided.search_cpu_s},
                       {"wall_s", guided.wall_s}}},
                     {"frames", summary.frames},
                     {"threads", options.threads},
@@ -267,8 +270,8 @@ bool SolveStageOptions::IsValid(std::string* error) const {
     *error = "--solver must be 'ceres' or 'gradient-descent'";
     return false;
   }
-  if (fit != "markers" && fit != "2d") {
-    *error = "--fit must be 'markers' or '2d'";
+  if (fit != "markers" && fit != "2d" && fit != "hybrid") {
+    *error = "--fit must be 'markers', '2d' or 'hybrid'";
     return false;
   }
   if (fit == "2d" && solver != "ceres") {
@@ -327,6 +330,15 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
     const Rig rig = ReadRig(dir / "inputs" / "cameras.json");
     const auto corners = ReadCornerFrames(dir / "tracks2d.csv", subject, rig, frames);
     results = SolveFit2d(subject, rig, corners, per_frame, &summary);
+  } else if (options.fit == "hybrid" && options.solver == "ceres") {
+    // The triangulated markers, plus a ray per corner of the tags one camera saw.
+    const Rig rig = ReadRig(dir / "inputs" / "cameras.json");
+    auto observed = per_frame;
+    std::error_code ec;
+    if (fs::exists(dir / "single_view2d.csv", ec))
+      ik::AddRays(rig, ReadCornerFrames(dir / "single_view2d.csv", subject, rig, frames), 1.0,
+                  &observed);
+    results = ik::SolveSequence(subject, *solver, observed, &summary);
   } else {
     results = ik::SolveSequence(subject, *solver, per_frame, &summary);
   }
@@ -361,20 +373,22 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   ik::WriteMotionMot(dir / "motion.mot", subject, motion);
   ik::WriteJoints3dCsv(dir / "joints3d.csv", subject, motion);
   WriteFileAtomic(dir / "ik_residuals.csv", res.str());
-  WriteStageRecord(dir, "solve",
-                   {{"wall_s", solve_s},
-                    {"frames", static_cast<int>(results.size())},
-                    {"solved", summary.solved},
-                    {"flagged", summary.flagged},
-                    {"ms_per_frame", results.empty() ? 0.0 : 1000.0 * solve_s / results.size()},
-                    {"mean_iterations", summary.mean_iterations},
-                    {"solver", options.solver},
-                    {"fit", options.fit},
-                    {"subject", options.subject},
-                    {"subject_calibration", subject_record},
-                    {"subject_s", subject_s},
-                    {"smooth", options.smooth},
-                    {"threads", 1}});
+  WriteStageRecord(
+      dir, "solve",
+      {{"wall_s", solve_s},
+       {"frames", static_cast<int>(results.size())},
+       {"solved", summary.solved},
+       {"flagged", summary.flagged},
+       {"ms_per_frame", results.empty() ? 0.0 : 1000.0 * solve_s / results.size()},
+       {"mean_iterations", summary.mean_iterations},
+       {"solver", options.solver},
+       // gradient descent fits the markers only (it has no ray residuals)
+       {"fit", options.fit == "hybrid" && options.solver != "ceres" ? "markers" : options.fit},
+       {"subject", options.subject},
+       {"subject_calibration", subject_record},
+       {"subject_s", subject_s},
+       {"smooth", options.smooth},
+       {"threads", 1}});
 }
 
 void RunExport(const fs::path& dir, const std::string& format) {

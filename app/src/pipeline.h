@@ -61,9 +61,11 @@ void RunTriangulate(const std::filesystem::path& dir,
 struct SolveStageOptions {
   std::string solver = "ceres";  // ceres | gradient-descent
   // markers: fit to the triangulated markers; 2d: fit to the 2D tag corners through the camera
-  // models (ik/fit2d.h; a tag seen by one camera still counts). markers is the default: 2d
-  // was 15 % more accurate on the demo take (0.031 against 0.036 deg) but 20x slower.
-  std::string fit = "markers";
+  // models (ik/fit2d.h; a tag seen by one camera still counts), 20x slower; hybrid (the
+  // default): the triangulated markers plus a ray per corner of the tags one camera saw
+  // (single_view2d.csv, ik::AddRays). hybrid against markers: demo take 0.1519 vs 0.1522 deg,
+  // with 30 % of the detections dropped 0.154 vs 0.516 deg; human-walk 3.66 vs 4.11 deg.
+  std::string fit = "hybrid";
   // calibrate: estimate the subject's segment lengths and marker placements from the take
   // (ik/subject_calibration.h), write it to DIR/subject.json, then solve with it fixed;
   // template: solve with DIR/inputs/subject.json as it is. The default is template for now:

@@ -371,6 +371,18 @@ std::vector<FrameResult> SolveSequence2d(const Skeleton& s, ReprojectionSolver& 
     }
     results.push_back(std::move(r));
   }
+  // Joints that no observed corner moves take DOFs interpolated from the frames that observe
+  // them (as SolveSequence does).
+  std::vector<std::vector<char>> unobserved(results.size());
+  for (size_t i = 0; i < results.size(); ++i) {
+    if (results[i].flagged) continue;
+    std::vector<int> markers;
+    for (const auto& c : frames[i].corners)
+      if (UsableCorner(s, solver.rig(), c)) markers.push_back(c.marker);
+    unobserved[i] = internal::JointsBelowMarkers(s, markers);
+    for (auto& v : unobserved[i]) v = !v;
+  }
+  internal::FillUnobservedJoints(s, unobserved, &results);
   if (summary) {
     summary->frames = static_cast<int>(frames.size());
     summary->solved = solved;
@@ -382,6 +394,33 @@ std::vector<FrameResult> SolveSequence2d(const Skeleton& s, ReprojectionSolver& 
     summary->solver = "ceres-2d";
   }
   return results;
+}
+
+const Rig& ReprojectionSolver::rig() const { return impl_->rig; }
+
+void AddRays(const Rig& rig, const std::vector<FrameObservations2d>& corners, double weight,
+             std::vector<FrameObservations>* frames) {
+  if (corners.size() != frames->size())
+    throw Error("fit2d: " + std::to_string(corners.size()) + " frames of 2D corners for " +
+                std::to_string(frames->size()) + " frames of markers");
+  for (size_t i = 0; i < corners.size(); ++i) {
+    FrameObservations& f = (*frames)[i];
+    for (const auto& c : corners[i].corners) {
+      if (c.camera < 0 || c.camera >= static_cast<int>(rig.cameras.size()) || c.corner < 0 ||
+          c.corner > 3 || !(c.weight > 0) || !c.px.allFinite())
+        continue;
+      const Camera& cam = rig.cameras[c.camera];
+      const Eigen::Vector2d xn = cam.PixelToNormalized(c.px);
+      RayObservation r;
+      r.marker = c.marker;
+      r.corner = c.corner;
+      r.camera = c.camera;
+      r.origin_in_world = cam.center_in_world();
+      r.direction_in_world = (cam.R.transpose() * Eigen::Vector3d(xn.x(), xn.y(), 1)).normalized();
+      r.weight = weight * c.weight;
+      f.rays.push_back(r);
+    }
+  }
 }
 
 }  // namespace muybridge::ik

@@ -221,10 +221,19 @@ bool Usable(const Skeleton& s, const MarkerObservation& o) {
          o.corner <= 3 && o.weight > 0 && std::isfinite(o.weight) && o.x_in_world.allFinite();
 }
 
+bool UsableRay(const Skeleton& s, const RayObservation& r) {
+  return r.marker >= 0 && r.marker < static_cast<int>(s.markers.size()) && r.corner >= 0 &&
+         r.corner <= 3 && r.weight > 0 && std::isfinite(r.weight) &&
+         r.origin_in_world.allFinite() && r.direction_in_world.allFinite() &&
+         r.direction_in_world.norm() > 1e-12;
+}
+
 int DistinctMarkers(const Skeleton& s, const FrameObservations& obs) {
   std::set<int> m;
   for (const auto& o : obs.markers)
     if (Usable(s, o)) m.insert(o.marker);
+  for (const auto& r : obs.rays)
+    if (UsableRay(s, r)) m.insert(r.marker);
   return static_cast<int>(m.size());
 }
 
@@ -385,12 +394,10 @@ namespace {
 // Joints (with their subtrees) that no observation of `obs` constrains: no marker of the
 // joint's segment or of any segment below it is observed, so its DOFs move no residual.
 std::vector<char> UnobservedJoints(const Skeleton& s, const FrameObservations& obs) {
-  std::vector<char> seen(s.joints.size(), 0);
-  for (const auto& m : obs.markers) {
-    if (m.marker < 0 || m.marker >= static_cast<int>(s.markers.size())) continue;
-    for (int j = s.markers[m.marker].segment; j >= 0 && !seen[j]; j = s.joints[j].parent)
-      seen[j] = 1;
-  }
+  std::vector<int> markers;
+  for (const auto& m : obs.markers) markers.push_back(m.marker);
+  for (const auto& r : obs.rays) markers.push_back(r.marker);
+  std::vector<char> seen = internal::JointsBelowMarkers(s, markers);
   for (auto& v : seen) v = !v;
   return seen;
 }
@@ -404,10 +411,28 @@ std::vector<char> UnobservedJoints(const Skeleton& s, const FrameObservations& o
 // observed on one side only. The fit is unchanged: those DOFs move no observed marker.
 void FillUnobservedJoints(const Skeleton& s, const std::vector<FrameObservations>& frames,
                           std::vector<FrameResult>* results) {
-  const int nj = static_cast<int>(s.joints.size());
   std::vector<std::vector<char>> unobserved(results->size());
   for (size_t i = 0; i < results->size(); ++i)
     if (!(*results)[i].flagged) unobserved[i] = UnobservedJoints(s, frames[i]);
+  internal::FillUnobservedJoints(s, unobserved, results);
+}
+
+}  // namespace
+
+namespace internal {
+
+std::vector<char> JointsBelowMarkers(const Skeleton& s, const std::vector<int>& markers) {
+  std::vector<char> seen(s.joints.size(), 0);
+  for (int marker : markers) {
+    if (marker < 0 || marker >= static_cast<int>(s.markers.size())) continue;
+    for (int j = s.markers[marker].segment; j >= 0 && !seen[j]; j = s.joints[j].parent) seen[j] = 1;
+  }
+  return seen;
+}
+
+void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>>& unobserved,
+                          std::vector<FrameResult>* results) {
+  const int nj = static_cast<int>(s.joints.size());
   const std::vector<FrameResult> solved = *results;
   for (int j = 1; j < nj; ++j) {  // the root is observed in every solved frame
     const int o = s.dof_offset(j), n = RotationDofs(s.joints[j].type);
@@ -426,8 +451,8 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<FrameObservations
       if (prev < 0 && next < 0) break;  // never observed: nothing to go by
       Eigen::VectorXd& q = (*results)[i].pose;
       if (prev >= 0 && next >= 0) {
-        const double a = static_cast<double>(frames[i].frame - frames[prev].frame) /
-                         (frames[next].frame - frames[prev].frame);
+        const double a = static_cast<double>(solved[i].frame - solved[prev].frame) /
+                         (solved[next].frame - solved[prev].frame);
         q.segment(o, n) =
             (1 - a) * solved[prev].pose.segment(o, n) + a * solved[next].pose.segment(o, n);
       } else {
@@ -436,10 +461,10 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<FrameObservations
     }
   }
   for (auto& r : *results)
-    if (!r.flagged) internal::ClampToLimits(s, &r.pose);
+    if (!r.flagged) ClampToLimits(s, &r.pose);
 }
 
-}  // namespace
+}  // namespace internal
 
 std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
                                        const std::vector<FrameObservations>& frames,

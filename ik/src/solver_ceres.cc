@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <map>
+#include <utility>
 
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
@@ -33,6 +35,18 @@ void MarkerCost::SetObservations(const std::vector<Eigen::Vector3d>& x,
   for (size_t c = 0; c < corners_.size(); ++c) {
     observed_[c] = x[c];
     sqrt_weights_[c] = std::sqrt(w[c]);
+  }
+}
+
+void MarkerCost::SetRays(const std::vector<Eigen::Vector3d>& origins,
+                         const std::vector<Eigen::Vector3d>& directions,
+                         const std::vector<double>& w) {
+  ray_projection_.resize(corners_.size());
+  for (size_t c = 0; c < corners_.size(); ++c) {
+    observed_[c] = origins[c];
+    sqrt_weights_[c] = std::sqrt(w[c]);
+    const Eigen::Vector3d d = directions[c].normalized();
+    ray_projection_[c] = Eigen::Matrix3d::Identity() - d * d.transpose();
   }
 }
 
@@ -69,16 +83,29 @@ bool MarkerCost::Evaluate(double const* const* p, double* residuals, double** ja
     }
   }
   const int rows = num_residuals();
+  const bool rays = !ray_projection_.empty();
   for (size_t c = 0; c < corners_.size(); ++c) {
-    const double sw = sqrt_weights_[c];
     const Eigen::Vector3d x = sc.world_R[n - 1] * corners_[c] + sc.world_p[n - 1];
-    for (int a = 0; a < 3; ++a) residuals[3 * c + a] = sw * (x[a] - observed_[c][a]);
+    if (rays) {  // residual sw·P·(x − o): every Jacobian column below is premultiplied by P
+      const Eigen::Vector3d e = ray_projection_[c] * (x - observed_[c]);
+      for (int a = 0; a < 3; ++a) residuals[3 * c + a] = sqrt_weights_[c] * e[a];
+    } else {
+      for (int a = 0; a < 3; ++a)
+        residuals[3 * c + a] = sqrt_weights_[c] * (x[a] - observed_[c][a]);
+    }
     if (!jacobians) continue;
+    const Eigen::Matrix3d swP =
+        rays ? Eigen::Matrix3d(sqrt_weights_[c] * ray_projection_[c]) : Eigen::Matrix3d::Zero();
+    // sw·(P·v), P the identity for a point.
+    auto col = [&](const Eigen::Vector3d& v) -> Eigen::Vector3d {
+      return rays ? Eigen::Vector3d(swP * v) : Eigen::Vector3d(sqrt_weights_[c] * v);
+    };
+    const double sw = sqrt_weights_[c];
     const int row = static_cast<int>(3 * c);
     if (jacobians[0]) {
       Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> J(jacobians[0], rows,
                                                                               3);
-      J.middleRows<3>(row) = sw * Eigen::Matrix3d::Identity();
+      J.middleRows<3>(row) = rays ? swP : Eigen::Matrix3d(sw * Eigen::Matrix3d::Identity());
     }
     Eigen::Vector3d y = corners_[c];  // the corner in link k's frame
     for (size_t kk = n; kk-- > 0;) {
@@ -89,15 +116,15 @@ bool MarkerCost::Evaluate(double const* const* p, double* residuals, double** ja
         Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> J(
             jac, rows, bs);
         if (l.type == JointType::kHinge) {
-          J.block<3, 1>(row, 0) = sw * (sc.world_R[kk] * l.axis.cross(y));
+          J.block<3, 1>(row, 0) = col(sc.world_R[kk] * l.axis.cross(y));
         } else if (l.type == JointType::kSaddle) {
           const double* a = p[kk + 1];
           const Eigen::Matrix3d R1 = AxisRotation<double>(l.order[0], a[0]);
           const Eigen::Matrix3d R2 = AxisRotation<double>(l.order[1], a[1]);
           const Eigen::Vector3d e1 = Eigen::Vector3d::Unit(AxisIndex(l.order[0]));
           const Eigen::Vector3d e2 = Eigen::Vector3d::Unit(AxisIndex(l.order[1]));
-          J.block<3, 1>(row, 0) = sw * (sc.pre[kk] * R1 * e1.cross(R2 * y));
-          J.block<3, 1>(row, 1) = sw * (sc.world_R[kk] * e2.cross(y));
+          J.block<3, 1>(row, 0) = col(sc.pre[kk] * R1 * e1.cross(R2 * y));
+          J.block<3, 1>(row, 1) = col(sc.world_R[kk] * e2.cross(y));
         } else {
           // R(q)·y = y + 2w(v×y) + 2v×(v×y) for q = (v, w), stored x, y, z, w.
           const double* q = p[kk + 1];
@@ -107,7 +134,8 @@ bool MarkerCost::Evaluate(double const* const* p, double* residuals, double** ja
           Eigen::Matrix<double, 3, 4> D;
           D.leftCols<3>() = -2 * w * Sy - 2 * Skew(v.cross(y)) - 2 * Skew(v) * Sy;
           D.col(3) = 2 * v.cross(y);
-          J.block<3, 4>(row, 0) = sw * (sc.pre[kk] * D);
+          J.block<3, 4>(row, 0) = rays ? Eigen::Matrix<double, 3, 4>(swP * sc.pre[kk] * D)
+                                       : Eigen::Matrix<double, 3, 4>(sw * (sc.pre[kk] * D));
         }
       }
       if (kk > 0) y = sc.local[kk] * y + l.offset;
@@ -441,6 +469,9 @@ class CeresPoseSolver : public PoseSolver {
   void LoadPose(const Eigen::VectorXd& pose, double* blocks) const;
   Eigen::VectorXd StorePose(const Eigen::VectorXd& hint) const;
   void UpdateMarkerBlocks(const FrameObservations& obs);
+  // The rays' blocks, one per (camera, marker), rebuilt every frame (few tags are seen by one
+  // camera only).
+  void UpdateRayBlocks(const FrameObservations& obs);
   // Every tag's Cauchy loss at scale_m·sqrt(its corners).
   void SetLossScale(double scale_m);
 
@@ -472,6 +503,7 @@ class CeresPoseSolver : public PoseSolver {
   std::vector<std::vector<double*>> marker_blocks_;
   std::vector<std::vector<ChainLink>> marker_chain_;
   std::vector<TagBlock> tags_;
+  std::vector<TagBlock> ray_tags_;
   std::vector<Seen> seen_;
   ceres::Solver::Options solver_options_;
   ceres::Solver::Options stage_options_;  // the graduated first stages: looser
@@ -639,12 +671,42 @@ void CeresPoseSolver::UpdateMarkerBlocks(const FrameObservations& obs) {
   }
 }
 
+void CeresPoseSolver::UpdateRayBlocks(const FrameObservations& obs) {
+  for (const TagBlock& t : ray_tags_) problem_->RemoveResidualBlock(t.id);
+  ray_tags_.clear();
+  std::map<std::pair<int, int>, std::vector<const RayObservation*>> groups;  // (camera, marker)
+  for (const auto& r : obs.rays)
+    if (UsableRay(s_, r)) groups[{r.camera, r.marker}].push_back(&r);
+  for (const auto& [key, rays] : groups) {
+    const int m = key.second;
+    std::vector<Eigen::Vector3d> corners, origins, directions;
+    std::vector<double> w;
+    for (const RayObservation* r : rays) {
+      corners.push_back(s_.markers[m].CornerInSegment(r->corner));
+      origins.push_back(r->origin_in_world);
+      directions.push_back(r->direction_in_world);
+      w.push_back(r->weight);
+    }
+    TagBlock t;
+    t.cost = new MarkerCost(marker_chain_[m], corners);
+    t.cost->SetRays(origins, directions, w);
+    t.corners.assign(rays.size(), 0);
+    t.loss = new ceres::LossFunctionWrapper(
+        new ceres::CauchyLoss(opt_.robust_scale_m * std::sqrt(static_cast<double>(rays.size()))),
+        ceres::TAKE_OWNERSHIP);
+    t.id = problem_->AddResidualBlock(t.cost, t.loss, marker_blocks_[m]);
+    t.cost = nullptr;  // not reused across frames
+    ray_tags_.push_back(t);
+  }
+}
+
 void CeresPoseSolver::SetLossScale(double scale_m) {
-  for (TagBlock& t : tags_)
-    if (t.loss)
-      t.loss->Reset(
-          new ceres::CauchyLoss(scale_m * std::sqrt(static_cast<double>(t.corners.size()))),
-          ceres::TAKE_OWNERSHIP);
+  for (auto* v : {&tags_, &ray_tags_})
+    for (TagBlock& t : *v)
+      if (t.loss)
+        t.loss->Reset(
+            new ceres::CauchyLoss(scale_m * std::sqrt(static_cast<double>(t.corners.size()))),
+            ceres::TAKE_OWNERSHIP);
 }
 
 FrameResult CeresPoseSolver::Solve(const FrameObservations& obs, const Eigen::VectorXd& initial,
@@ -669,6 +731,11 @@ FrameResult CeresPoseSolver::Solve(const FrameObservations& obs, const Eigen::Ve
       for (int k = 0; k < 3; ++k)
         hints_[3 * ji + k] = hint[s_.dof_offset(static_cast<int>(ji)) + k];
   UpdateMarkerBlocks(obs);
+  // The rays join once the markers have placed the pose: a ray leaves its depth free, so
+  // fitted from far away (a subject entering the views, the first frame) single views can
+  // pull a limb into a wrong pose that fits them.
+  const bool with_rays = !obs.rays.empty();
+  UpdateRayBlocks(FrameObservations{});
 
   // Far from the observations every residual sits in the Cauchy loss's flat tail, where
   // Levenberg-Marquardt crawls and falls into poor minima: then first solve, loosely, with
@@ -685,6 +752,10 @@ FrameResult CeresPoseSolver::Solve(const FrameObservations& obs, const Eigen::Ve
     SetLossScale(opt_.robust_scale_m);
   }
   r.iterations += bounds_.Solve(problem_.get(), solver_options_, &summary);
+  if (with_rays) {
+    UpdateRayBlocks(obs);
+    r.iterations += bounds_.Solve(problem_.get(), solver_options_, &summary);
+  }
   r.cost = summary.final_cost;
   r.pose = StorePose(hint);
   const ResidualStats st = ComputeResidualStats(s_, r.pose, obs, outlier_m);

@@ -145,6 +145,10 @@ class MarkerCost : public ceres::CostFunction {
   // Observations for the corners given at construction, same order.
   void SetObservations(const std::vector<Eigen::Vector3d>& x_in_world,
                        const std::vector<double>& weights);
+  // Rays instead (RayObservation, solver.h): residual (I − d·dᵀ)(x − origin), the corner's
+  // offset from the ray (3 rows of rank 2), for unit directions d.
+  void SetRays(const std::vector<Eigen::Vector3d>& origins,
+               const std::vector<Eigen::Vector3d>& directions, const std::vector<double>& weights);
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override;
 
@@ -153,6 +157,7 @@ class MarkerCost : public ceres::CostFunction {
   std::vector<Eigen::Vector3d> corners_;
   std::vector<Eigen::Vector3d> observed_;
   std::vector<double> sqrt_weights_;
+  std::vector<Eigen::Matrix3d> ray_projection_;  // per corner I − d·dᵀ; empty: points
 };
 
 // world_from_segment (R, t) of a chain's last link from its parameter blocks [root
@@ -270,6 +275,16 @@ struct ResidualStats {
 };
 // Usable observations: a known marker, corner -1..3, weight > 0, finite position.
 bool Usable(const Skeleton& s, const MarkerObservation& o);
+// Per joint, 1 when a marker of `markers` sits on its segment or on one below it.
+std::vector<char> JointsBelowMarkers(const Skeleton& s, const std::vector<int>& markers);
+// unobserved[i][j] (empty for a flagged frame): joint j moved no observation in result i.
+// Such a joint's DOFs take the values interpolated by frame number between the nearest solved
+// results that observe it (the nearest one's at the ends), clamped to the limits; the root
+// is left alone (SolveSequence, SolveSequence2d).
+void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>>& unobserved,
+                          std::vector<FrameResult>* results);
+// Usable rays: a known marker, corner 0..3, weight > 0, finite origin, non-zero direction.
+bool UsableRay(const Skeleton& s, const RayObservation& r);
 int DistinctMarkers(const Skeleton& s, const FrameObservations& obs);
 // The median distance of the usable observations from the model at `pose` (0 if none).
 double MedianDistance(const Skeleton& s, const Eigen::VectorXd& pose, const FrameObservations& obs);

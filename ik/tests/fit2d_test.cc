@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <map>
 #include <random>
 #include <set>
@@ -159,6 +160,71 @@ TEST(Fit2d, TagsSeenByOneCameraStillSolve) {
   EXPECT_EQ(sum.solved, 60);
   // One view per tag: depth comes from the tags' size and the other tags only; within 1°.
   EXPECT_LT(JointAngleRmseDeg(fx.s, res, fx.truth), 1.0);
+}
+
+TEST(Fit2d, UnobservedLimbsInterpolateBetweenObservedFrames) {
+  Fixture fx(false, 4);
+  for (int f : {19, 20, 21}) {  // the foot unseen by every camera where the ankle moves fastest
+    auto& c = fx.obs2d[f].corners;
+    c.erase(std::remove_if(
+                c.begin(), c.end(),
+                [&](const CornerObservation2d& o) { return fx.s.markers[o.marker].segment >= 3; }),
+            c.end());
+  }
+  auto solver = MakeReprojectionSolver(fx.s, fx.rig, Fit2dOptions{});
+  const auto res = SolveSequence2d(fx.s, *solver, fx.obs2d, &fx.obs3d, nullptr);
+  const int ankle = fx.s.dof_offset(3);
+  for (int f : {19, 20, 21}) {
+    ASSERT_FALSE(res[f].flagged) << res[f].flag_reason;
+    const double a = (f - 18) / 4.0;
+    EXPECT_NEAR(res[f].pose[ankle], (1 - a) * res[18].pose[ankle] + a * res[22].pose[ankle], 1e-9)
+        << f;
+  }
+  // Held at frame 18's angle the ankle would be 2.4° off at frame 20; the interpolation lands
+  // within 0.5° (0.3 px noise).
+  EXPECT_LT(std::abs(res[20].pose[ankle] - fx.truth[20][ankle]), Deg(0.5));
+  EXPECT_GT(std::abs(fx.truth[20][ankle] - fx.truth[18][ankle]), Deg(2));
+}
+
+// The hybrid fit: the root segment's markers triangulated, every other tag seen by a single
+// camera and given to the marker solver as rays (AddRays).
+TEST(Hybrid, RaysOfTagsOneCameraSawSolveTheLimbs) {
+  Fixture fx(true, 5);
+  std::mt19937 rng(6);
+  std::vector<FrameObservations> points, hybrid;
+  std::vector<FrameObservations2d> single(fx.obs2d.size());
+  for (size_t f = 0; f < fx.truth.size(); ++f) {
+    FrameObservations o = Synthesize(fx.s, fx.truth[f], static_cast<int>(f));
+    testing::AddNoise(&o, 0.001, &rng);  // 1 mm, a triangulated marker's error
+    auto& m = o.markers;
+    m.erase(std::remove_if(
+                m.begin(), m.end(),
+                [&](const MarkerObservation& x) { return fx.s.markers[x.marker].segment != 0; }),
+            m.end());
+    points.push_back(o);
+    single[f].frame = static_cast<int>(f);
+    for (const auto& c : fx.obs2d[f].corners)
+      if (fx.s.markers[c.marker].segment != 0) single[f].corners.push_back(c);
+  }
+  hybrid = points;
+  AddRays(fx.rig, single, 1.0, &hybrid);
+  size_t rays = 0;
+  for (const auto& f : hybrid) rays += f.rays.size();
+  ASSERT_GT(rays, 60u * 8);
+  auto solver = MakeCeresSolver(fx.s, IkOptions{});
+  IkSummary sum;
+  const auto with = SolveSequence(fx.s, *solver, hybrid, &sum);
+  EXPECT_EQ(sum.solved, 60);
+  const auto without = SolveSequence(fx.s, *solver, points, nullptr);
+  const double e_with = JointAngleRmseDeg(fx.s, with, fx.truth);
+  const double e_without = JointAngleRmseDeg(fx.s, without, fx.truth);
+  // Rays alone place the limbs within 1° (0.3 px noise, one view per tag); without them the
+  // limbs are never observed and stay at rest, tens of degrees off.
+  EXPECT_LT(e_with, 1.0);
+  EXPECT_GT(e_without, 5.0);
+  // The rays do not pull the triangulated root markers off (rms_m is over those: 1 mm
+  // noise, 4 mm allowed).
+  for (const auto& r : with) EXPECT_LT(r.rms_m, 0.004) << r.frame;
 }
 
 TEST(Fit2d, OneWrongTagDoesNotThrowThePose) {

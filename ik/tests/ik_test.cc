@@ -434,6 +434,44 @@ TEST(CostFunctions, MarkerCostPassesTheGradientChecker) {
   }
 }
 
+TEST(CostFunctions, RayMarkerCostPassesTheGradientChecker) {
+  const Skeleton s = MakeMixedChain();
+  std::mt19937 rng(8);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<Eigen::Vector3d> corners, origins, dirs;
+  for (int k = 0; k < 3; ++k) {
+    corners.push_back(s.markers[0].CornerInSegment(k));
+    origins.push_back(Eigen::Vector3d(u(rng), u(rng), u(rng)) * 3);
+    dirs.push_back(Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized());
+  }
+  internal::MarkerCost cost(internal::MakeChain(s, 3), corners);
+  cost.SetRays(origins, dirs, {1.0, 0.5, 2.0});
+  ceres::EigenQuaternionManifold quat;
+  const std::vector<const ceres::Manifold*> manifolds = {nullptr, &quat, &quat, nullptr, nullptr};
+  ceres::NumericDiffOptions nd;
+  ceres::GradientChecker checker(&cost, &manifolds, nd);
+  for (int t = 0; t < 10; ++t) {
+    double tr[3] = {u(rng), u(rng), u(rng)};
+    const Eigen::Quaterniond q0 = Eigen::Quaterniond::UnitRandom(),
+                             q1 = Eigen::Quaterniond::UnitRandom();
+    double sad[2] = {u(rng), u(rng)}, hin[1] = {2 * u(rng)};
+    const double* params[5] = {tr, q0.coeffs().data(), q1.coeffs().data(), sad, hin};
+    ceres::GradientChecker::ProbeResults results;
+    EXPECT_LT(GradientCheckError(checker, params, &results), 1e-7) << results.error_log;
+    // The residual is the weighted offset of the corner from its ray, perpendicular to it.
+    Eigen::VectorXd pose(s.num_dofs());
+    pose.head<3>() = Eigen::Vector3d(tr[0], tr[1], tr[2]);
+    pose.segment<3>(3) = MatrixToEuler3("yxz", q0.toRotationMatrix());
+    pose.segment<3>(6) = MatrixToEuler3("zxy", q1.toRotationMatrix());
+    pose[9] = sad[0], pose[10] = sad[1], pose[11] = hin[0];
+    const auto world = MarkerCornersInWorld(s, ComputeWorldFrames(s, pose));
+    const Eigen::Vector3d v = world[0][1] - origins[1];
+    const Eigen::Vector3d perp = v - dirs[1].dot(v) * dirs[1];
+    EXPECT_LT((results.residuals.segment<3>(3) - std::sqrt(0.5) * perp).norm(), 1e-12);
+    EXPECT_LT(std::abs(results.residuals.segment<3>(3).dot(dirs[1])), 1e-12);
+  }
+}
+
 TEST(CostFunctions, MotionAndLimitCostsPassTheGradientChecker) {
   std::mt19937 rng(9);
   ceres::EigenQuaternionManifold quat;

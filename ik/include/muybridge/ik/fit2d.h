@@ -70,6 +70,7 @@ class ReprojectionSolver {
   // FrameResult::rms_m/max_m hold the reprojection RMS/max in pixels here (not metres).
   FrameResult Solve(const FrameObservations2d& obs, const Eigen::VectorXd& initial,
                     const Eigen::VectorXd& previous);
+  const Rig& rig() const;
 
  private:
   struct Impl;
@@ -92,10 +93,19 @@ ReprojectionStats ComputeReprojectionStats(const Skeleton& s, const Rig& rig,
 // Solves every frame in order, each warm-started from the last solved one. Until a frame is
 // solved the warm start is InitialPose(s, init[i]) when `init` (3D observations, same length
 // as `frames`, e.g. the triangulated markers) is given and holds any, else the frame is
-// flagged. Fills `summary` (solver "ceres-2d").
+// flagged. A joint that no observed corner moves takes DOFs interpolated between the nearest
+// solved frames that observe it, as in SolveSequence. Fills `summary` (solver "ceres-2d").
 std::vector<FrameResult> SolveSequence2d(const Skeleton& s, ReprojectionSolver& solver,
                                          const std::vector<FrameObservations2d>& frames,
                                          const std::vector<FrameObservations>* init,
                                          IkSummary* summary);
+
+// The hybrid fit (--fit hybrid): adds to frames[i].rays one ray (RayObservation, solver.h) per
+// corner 0-3 of corners[i] (e.g. the views only one camera saw, single_view2d.csv), through
+// the pixel undistorted by the camera model, weighted weight·(the corner's weight), so that the
+// marker solver fits the tags no second camera saw too. corners and frames have one entry per
+// frame.
+void AddRays(const Rig& rig, const std::vector<FrameObservations2d>& corners, double weight,
+             std::vector<FrameObservations>* frames);
 
 }  // namespace muybridge::ik

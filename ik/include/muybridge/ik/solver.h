@@ -41,9 +41,23 @@ struct MarkerObservation {
   double weight = 1.0;  // relative weight (gap-filled or tracked samples lower)
 };
 
+// One tag corner that a single camera saw (a tag no second camera saw, so never
+// triangulated): the corner lies on the camera's ray origin + s·direction, s > 0. The Ceres
+// solver fits it by the corner's distance from the ray (metres, like a marker's distance,
+// about the pixel error times depth / focal length); other code ignores rays.
+struct RayObservation {
+  int marker = 0;  // index into Skeleton::markers
+  int corner = 0;  // 0-3
+  int camera = 0;  // index into the rig (corners of one tag in one camera share a loss)
+  Eigen::Vector3d origin_in_world = Eigen::Vector3d::Zero();      // the camera centre
+  Eigen::Vector3d direction_in_world = Eigen::Vector3d::UnitZ();  // unit
+  double weight = 1.0;
+};
+
 struct FrameObservations {
   int frame = 0;
   std::vector<MarkerObservation> markers;
+  std::vector<RayObservation> rays;  // --fit hybrid: the single-view corners (fit2d.h AddRays)
 };
 
 struct IkOptions {
