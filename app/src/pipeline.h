@@ -63,8 +63,9 @@ struct SolveStageOptions {
   // markers: fit to the triangulated markers; 2d: fit to the 2D tag corners through the camera
   // models (ik/fit2d.h; a tag seen by one camera still counts), 20x slower; hybrid (the
   // default): the triangulated markers plus a ray per corner of the tags one camera saw
-  // (single_view2d.csv, ik::AddRays). hybrid against markers: demo take 0.1519 vs 0.1522 deg,
-  // with 30 % of the detections dropped 0.154 vs 0.516 deg; human-walk 3.66 vs 4.11 deg.
+  // (single_view2d.csv, ik::AddRays), the rays added once the markers have placed the pose.
+  // hybrid against markers: standard line take 0.155 vs 0.187 deg; demo take 0.135 deg, with
+  // 30 % of the detections dropped 0.149 deg (1.10x) against markers' 0.152 -> 0.516 (3.4x).
   std::string fit = "hybrid";
   // calibrate: estimate the subject's segment lengths and marker placements from the take
   // (ik/subject_calibration.h), write it to DIR/subject.json, then solve with it fixed;
