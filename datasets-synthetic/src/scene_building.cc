@@ -68,20 +68,6 @@ ik::Joint MakeJointWithBox(const std::string& name, int parent, ik::JointType ty
   return j;
 }
 
-namespace {
-
-// The name shared by a mirror pair: "hip_l" and "hip_r" -> "hip_?", "lf_hip" and "rf_hip"
-// -> "?f_hip"; other names are their own key.
-std::string MirrorKey(const std::string& name) {
-  const size_t n = name.size();
-  if (n > 2 && name[n - 2] == '_' && (name[n - 1] == 'l' || name[n - 1] == 'r'))
-    return name.substr(0, n - 1) + "?";
-  if (n > 3 && name[2] == '_' && (name[0] == 'l' || name[0] == 'r')) return "?" + name.substr(1);
-  return name;
-}
-
-}  // namespace
-
 ik::Skeleton PerturbSubject(const ik::Skeleton& s, double pct, unsigned seed) {
   if (!(pct >= 0 && pct < 100))
     throw Error("subject error: PCT must be in [0, 100), got " + std::to_string(pct));
@@ -95,7 +81,7 @@ ik::Skeleton PerturbSubject(const ik::Skeleton& s, double pct, unsigned seed) {
   std::vector<double> factor(n, 1.0);
   std::map<std::string, double> by_key;
   for (size_t j = 0; j < n; ++j) {
-    const std::string key = MirrorKey(s.joints[j].name);
+    const std::string key = ik::MirrorKey(s.joints[j].name);
     auto it = by_key.find(key);
     if (it == by_key.end()) it = by_key.emplace(key, rng.Uniform(1 - e, 1 + e)).first;
     factor[j] = it->second;

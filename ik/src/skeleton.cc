@@ -107,6 +107,14 @@ static bool ValidOrder(const std::string& o, size_t n) {
   return true;
 }
 
+std::string MirrorKey(const std::string& name) {
+  const size_t n = name.size();
+  if (n > 2 && name[n - 2] == '_' && (name[n - 1] == 'l' || name[n - 1] == 'r'))
+    return name.substr(0, n - 1) + "?";
+  if (n > 3 && name[2] == '_' && (name[0] == 'l' || name[0] == 'r')) return "?" + name.substr(1);
+  return name;
+}
+
 Eigen::Vector3d BoneAxis(const Skeleton& s, int joint) {
   for (int c : s.Children(joint))
     if (s.joints[c].offset.norm() > 1e-9) return s.joints[c].offset.normalized();

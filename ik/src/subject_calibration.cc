@@ -135,16 +135,6 @@ namespace {
 
 using internal::ChainLink;
 
-// The name with its side replaced by '?': "lf_elbow" and "rf_elbow", "knee_l" and "knee_r"
-// give the same key; names without a side are their own.
-std::string MirrorKey(const std::string& name) {
-  const size_t n = name.size();
-  if (n > 2 && name[n - 2] == '_' && (name[n - 1] == 'l' || name[n - 1] == 'r'))
-    return name.substr(0, n - 1) + "?";
-  if (n > 3 && name[2] == '_' && (name[0] == 'l' || name[0] == 'r')) return "?" + name.substr(1);
-  return name;
-}
-
 // Per joint, the joint whose length scale it shares (itself when alone; -1 for the root).
 std::vector<int> ScaleGroups(const Skeleton& s, const SubjectCalibrationOptions& o) {
   std::vector<int> group(s.joints.size(), -1);

@@ -384,6 +384,21 @@ double GradientCheckError(const ceres::GradientChecker& checker, const double* c
   return worst;
 }
 
+// The DOF vector of MakeMixedChain's pose in the marker cost's parameter blocks (root
+// translation, two quaternion sockets "yxz" and "zxy", a saddle, a hinge).
+Eigen::VectorXd MixedChainPose(const Skeleton& s, const double* const* params) {
+  Eigen::VectorXd pose(s.num_dofs());
+  pose.head<3>() = Eigen::Vector3d(params[0][0], params[0][1], params[0][2]);
+  const Eigen::Quaterniond q0(
+      Eigen::Vector4d(params[1][0], params[1][1], params[1][2], params[1][3]));
+  const Eigen::Quaterniond q1(
+      Eigen::Vector4d(params[2][0], params[2][1], params[2][2], params[2][3]));
+  pose.segment<3>(3) = MatrixToEuler3("yxz", q0.toRotationMatrix());
+  pose.segment<3>(6) = MatrixToEuler3("zxy", q1.toRotationMatrix());
+  pose[9] = params[3][0], pose[10] = params[3][1], pose[11] = params[4][0];
+  return pose;
+}
+
 TEST(CostFunctions, MarkerCostPassesTheGradientChecker) {
   const Skeleton s = MakeMixedChain();
   std::mt19937 rng(3);
@@ -407,12 +422,7 @@ TEST(CostFunctions, MarkerCostPassesTheGradientChecker) {
     ceres::GradientChecker::ProbeResults results;
     EXPECT_LT(GradientCheckError(checker, params, &results), 1e-7) << results.error_log;
     // The residual is the weighted corner error computed by forward kinematics.
-    Eigen::VectorXd pose(s.num_dofs());
-    pose.head<3>() = Eigen::Vector3d(tr[0], tr[1], tr[2]);
-    pose.segment<3>(3) = MatrixToEuler3("yxz", q0.toRotationMatrix());
-    pose.segment<3>(6) = MatrixToEuler3("zxy", q1.toRotationMatrix());
-    pose[9] = sad[0], pose[10] = sad[1], pose[11] = hin[0];
-    const auto world = MarkerCornersInWorld(s, ComputeWorldFrames(s, pose));
+    const auto world = MarkerCornersInWorld(s, ComputeWorldFrames(s, MixedChainPose(s, params)));
     EXPECT_LT(
         (results.residuals.segment<3>(3) - std::sqrt(0.5) * (world[0][1] - observed[1])).norm(),
         1e-12);
@@ -459,12 +469,7 @@ TEST(CostFunctions, RayMarkerCostPassesTheGradientChecker) {
     ceres::GradientChecker::ProbeResults results;
     EXPECT_LT(GradientCheckError(checker, params, &results), 1e-7) << results.error_log;
     // The residual is the weighted offset of the corner from its ray, perpendicular to it.
-    Eigen::VectorXd pose(s.num_dofs());
-    pose.head<3>() = Eigen::Vector3d(tr[0], tr[1], tr[2]);
-    pose.segment<3>(3) = MatrixToEuler3("yxz", q0.toRotationMatrix());
-    pose.segment<3>(6) = MatrixToEuler3("zxy", q1.toRotationMatrix());
-    pose[9] = sad[0], pose[10] = sad[1], pose[11] = hin[0];
-    const auto world = MarkerCornersInWorld(s, ComputeWorldFrames(s, pose));
+    const auto world = MarkerCornersInWorld(s, ComputeWorldFrames(s, MixedChainPose(s, params)));
     const Eigen::Vector3d v = world[0][1] - origins[1];
     const Eigen::Vector3d perp = v - dirs[1].dot(v) * dirs[1];
     EXPECT_LT((results.residuals.segment<3>(3) - std::sqrt(0.5) * perp).norm(), 1e-12);

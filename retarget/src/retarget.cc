@@ -554,9 +554,11 @@ ik::Motion RetargetMotion(const ik::Skeleton& source, const ik::Motion& source_m
     std::vector<std::vector<double>> weight(nf, std::vector<double>(n, 0.0));
     std::vector<std::vector<Eigen::Vector3d>> goal(nf, std::vector<Eigen::Vector3d>(n));
     std::vector<std::vector<Eigen::Vector3d>> transferred(nf, std::vector<Eigen::Vector3d>(n));
+    // The transferred pose's frames, also where the planting IK starts from.
+    std::vector<std::vector<ik::Frame<double>>> transferred_frames(n);
     for (int i = 0; i < n; ++i) {
-      const auto w = ik::ComputeWorldFrames(target, out.poses[i]);
-      for (int f = 0; f < nf; ++f) transferred[f][i] = w[target_feet[f]].p;
+      transferred_frames[i] = ik::ComputeWorldFrames(target, out.poses[i]);
+      for (int f = 0; f < nf; ++f) transferred[f][i] = transferred_frames[i][target_feet[f]].p;
     }
     for (int f = 0; f < nf; ++f) {
       // The plants: each contact's mean transferred position, at its ground height.
@@ -602,7 +604,7 @@ ik::Motion RetargetMotion(const ik::Skeleton& source, const ik::Motion& source_m
       cost->motion_weight = options.motion_weight;
       cost->floor_weight = options.plant_weight;
       std::set<int> dofs;
-      const auto w = ik::ComputeWorldFrames(target, out.poses[i]);
+      const std::vector<ik::Frame<double>>& w = transferred_frames[i];
       for (int f = 0; f < nf; ++f) {
         const int foot = target_feet[f];
         const bool has_dofs = ik::RotationDofs(target.joints[foot].type) > 0;

@@ -161,14 +161,11 @@ bool AccessorElement(const tinygltf::Model& model, const tinygltf::Accessor& a, 
 // The vertices of the skin's meshes in the rest pose (file units, world), placed by linear
 // blend skinning from the nodes' rest transforms, grouped by the skin joint that weighs most
 // on each; empty when the skin has no mesh that can be read.
+// `parent`: each node's parent node (-1 for scene roots).
 std::vector<std::vector<Eigen::Vector3d>> SkinnedRestVertices(const tinygltf::Model& model,
-                                                              int skin_index) {
+                                                              int skin_index,
+                                                              const std::vector<int>& parent) {
   const tinygltf::Skin& skin = model.skins[skin_index];
-  const int num_nodes = static_cast<int>(model.nodes.size());
-  std::vector<int> parent(num_nodes, -1);
-  for (int i = 0; i < num_nodes; ++i)
-    for (int c : model.nodes[i].children)
-      if (c >= 0 && c < num_nodes) parent[c] = i;
   // Per skin joint, world_from_mesh in the rest pose: its node's world transform times its
   // inverse bind matrix.
   const size_t nj = skin.joints.size();
@@ -350,7 +347,7 @@ Target ReadGltfTarget(const fs::path& path) {
   target.metres_per_unit = hi - lo > kCentimetreRestHeight ? 0.01 : 1.0;
   for (auto& j : s.joints) j.offset *= target.metres_per_unit;
   // The skeleton's rest frames (every DOF zero) are the nodes' world frames, scaled.
-  const auto vertices = SkinnedRestVertices(model, static_cast<int>(skin_index));
+  const auto vertices = SkinnedRestVertices(model, static_cast<int>(skin_index), parent);
   if (!vertices.empty()) {
     const auto rest_frames = ik::ComputeWorldFrames(s, Eigen::VectorXd::Zero(s.num_dofs()));
     target.soles.resize(s.joints.size());

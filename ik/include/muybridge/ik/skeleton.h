@@ -98,6 +98,10 @@ class Skeleton {
   void Validate(const std::string& where) const;
 };
 
+// The name shared by a mirror pair of joints, its side replaced by '?': "hip_l" and
+// "hip_r" -> "hip_?", "lf_hip" and "rf_hip" -> "?f_hip"; names without a side are their own.
+std::string MirrorKey(const std::string& name);
+
 // The bone axis of joint j in its link frame (unit): towards its first child's origin, else
 // towards the centre of its body box, else +y.
 Eigen::Vector3d BoneAxis(const Skeleton& s, int joint);
