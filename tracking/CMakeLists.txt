@@ -9,6 +9,7 @@ add_library(muybridge_tracking
   src/trajectories.cc
   src/offsets.cc
   src/guided.cc
+  src/small_tags.cc
   src/square_check.cc)
 target_include_directories(muybridge_tracking PUBLIC include)
 target_link_libraries(muybridge_tracking
@@ -18,7 +19,7 @@ if(APRILTAG_UTILS_LIBRARY)
 endif()
 
 if(MUYBRIDGE_BUILD_TESTS)
-  add_executable(muybridge_tracking_test tests/tracking_test.cc)
+  add_executable(muybridge_tracking_test tests/tracking_test.cc tests/small_tags_test.cc)
   target_link_libraries(muybridge_tracking_test PRIVATE muybridge_tracking GTest::gtest_main)
   add_test(NAME tracking COMMAND muybridge_tracking_test)
 endif()

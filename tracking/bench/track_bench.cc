@@ -113,8 +113,11 @@ void PrintRun(const char* name, const TrackSummary& s, double cpu_s) {
       s.detections, s.tracked, s.backfilled, s.verified, s.verified_flowed, s.full_frame_passes,
       s.roi_passes, s.rejected, s.rejected_geometry);
   if (s.full_frame_passes + s.roi_passes > 0) {
-    std::printf("%-18s of detect: full-frame %.3f s, crops %.3f s, flow %.3f s\n", "",
-                s.timing.full_frame_s, s.timing.roi_s, s.timing.flow_s);
+    std::printf(
+        "%-18s of detect CPU: full-frame %.3f s, subject region %.3f s, regions %.3f s (%ld), "
+        "crops %.3f s, known-code reads %.3f s, flow %.3f s\n",
+        "", s.timing.full_frame_s, s.timing.subject_s, s.timing.region_s, s.region_passes,
+        s.timing.roi_s, s.timing.verify_s, s.timing.flow_s);
   }
 }
 
@@ -169,6 +172,15 @@ int main(int argc, char** argv) {
                  "temporal: crop margin per tag size");
   app.add_option("--backfill", topt.backfill_frames, "temporal: frames searched backwards");
   app.add_option("--subject-scale", topt.subject_scale, "temporal: subject region scale");
+  app.add_option("--region-every", topt.region_every,
+                 "temporal: the region around the tags followed every N frames (0: never)");
+  app.add_option("--subject-grow", topt.subject_grow, "temporal: subject region growth");
+  app.add_option("--idle-every", topt.idle_full_frame_every,
+                 "temporal: full-frame detection every N frames while no tag is followed");
+  app.add_option("--region-decimate", topt.region_decimate,
+                 "temporal: region passes' quad_decimate (0: the detector's)");
+  app.add_option("--flow-levels", topt.flow_levels, "temporal: optical flow pyramid levels");
+  app.add_option("--flow-window", topt.flow_window_px, "temporal: optical flow window (px)");
   app.add_option("--other", topt.retry_other_encoding, "temporal: retry on the other encoding");
   app.add_option("--verify", topt.verify_known, "temporal: FitKnownTag before the detector");
   app.add_option("--verify-errors", topt.verify_max_errors, "temporal: FitKnownTag cells wrong");
@@ -194,6 +206,8 @@ int main(int argc, char** argv) {
   app.add_option("--guided-angle", gopt.max_view_angle_deg, "guided: largest view angle (deg)");
   app.add_option("--guided-edge", gopt.min_edge_px, "guided: smallest projected edge (px)");
   app.add_option("--guided-search", gopt.search_px, "guided: FitKnownTag search (px)");
+  app.add_option("--guided-chase", gopt.chase_frames,
+                 "guided: frames a missing view is chased from its camera's detections (0: off)");
   app.add_option("--lost-widen", topt.lost_search_widen, "temporal: lost search widening");
   bool temporal_only = false, fit_edges = true;
   int repeat = 1;
@@ -239,6 +253,9 @@ int main(int argc, char** argv) {
         s->timing.detect_s = best.detect_s;
         s->timing.full_frame_s = best.full_frame_s;
         s->timing.roi_s = best.roi_s;
+        s->timing.subject_s = best.subject_s;
+        s->timing.region_s = best.region_s;
+        s->timing.verify_s = best.verify_s;
         s->timing.flow_s = best.flow_s;
       }
       s->timing.decode_s = std::min(best.decode_s, one.timing.decode_s);

@@ -11,6 +11,10 @@ extern "C" {
 
 #include <cmath>
 #include <limits>
+#include <mutex>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -84,6 +88,22 @@ const cv::Mat& SrgbToLinearTable() {
   return table;
 }
 
+// The library allocates its working images (a few MB for a whole frame) on every call and
+// frees them after. glibc serves blocks that large by mmap, so that each call pays page faults
+// for fresh pages, unless its adaptive threshold has risen past them (it has after a run of
+// full-frame calls, not when crops come between). Large blocks are kept in the heap for
+// reuse: temporal tracking's full-frame passes on the demo take then cost 0.30 s of thread CPU
+// instead of 0.54 s; full-frame detection is unchanged. Process-wide, once.
+void KeepLargeBlocksInHeap() {
+#if defined(__GLIBC__)
+  static std::once_flag once;
+  std::call_once(once, [] {
+    mallopt(M_MMAP_THRESHOLD, 64 << 20);
+    mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  });
+#endif
+}
+
 const cv::Mat& Linearized(const cv::Mat& grey, cv::Mat* buffer) {
   cv::LUT(grey, SrgbToLinearTable(), *buffer);
   return *buffer;
@@ -122,6 +142,7 @@ struct AprilTagDetector::Impl {
 AprilTagDetector::AprilTagDetector(const DetectorOptions& options) : impl_(new Impl) {
   std::string error;
   if (!options.IsValid(&error)) throw Error("apriltag detector options: " + error);
+  KeepLargeBlocksInHeap();
   impl_->options = options;
   impl_->family = std::make_unique<FamilyHandle>(options.family);
   impl_->detector = apriltag_detector_create();

@@ -46,7 +46,6 @@ struct CameraWork {
   std::vector<Observation2d> found_rows;
   std::set<std::pair<int, int>> found;  // (frame, tag)
   double decode_s = 0, search_s = 0, search_cpu_s = 0;
-  std::exception_ptr error;
 };
 
 // The tag's corners projected into `cam`, when it is seen as GuidedOptions asks.
@@ -155,6 +154,13 @@ bool GuidedOptions::IsValid(std::string* error) const {
   if (max_errors < 0 || max_errors > 8) return Fail(error, "guided.max_errors must be 0..8");
   if (!(min_contrast >= 0)) return Fail(error, "guided.min_contrast must be >= 0");
   if (rounds < 0) return Fail(error, "guided.rounds must be >= 0");
+  if (chase_frames < 0) return Fail(error, "guided.chase_frames must be >= 0");
+  if (!(chase_search_px > 0)) return Fail(error, "guided.chase_search_px must be > 0");
+  if (!(chase_crop_grow >= 0)) return Fail(error, "guided.chase_crop_grow must be >= 0");
+  if (!(chase_scale >= 1 && chase_scale <= 4))
+    return Fail(error, "guided.chase_scale must be 1..4");
+  if (!(chase_max_offset > 0)) return Fail(error, "guided.chase_max_offset must be > 0");
+  if (!(chase_border_px >= 0)) return Fail(error, "guided.chase_border_px must be >= 0");
   return true;
 }
 
@@ -169,7 +175,12 @@ std::vector<Observation2d> GuidedDetect(const Rig& rig, const std::filesystem::p
   if (!options.IsValid(&error)) throw Error("guided detection options: " + error);
   if (!track.IsValid(&error)) throw Error("guided detection: " + error);
   GuidedSummary s;
-  std::vector<Observation2d> obs = obs_in;
+  // Views missed next to detections of the same camera first: what they find seeds the
+  // triangulation of the rounds.
+  std::vector<Observation2d> obs =
+      ChaseMissingViews(video_dir, cameras, obs_in, offsets, track, options, &s);
+  s.found += s.chase_found;
+  s.search_cpu_s += s.chase_cpu_s;  // the chase's search counts as guided search CPU
   std::vector<int> camera_index;
   for (const std::string& c : cameras) {
     const int i = rig.Find(c);
@@ -297,31 +308,10 @@ std::vector<Observation2d> GuidedDetect(const Rig& rig, const std::filesystem::p
     s.search_cpu_s += internal::ThreadCpuSeconds() - c0;
     if (round_requests == 0) break;
 
-    std::atomic<int> next{0};
-    std::atomic<bool> stop{false};
-    auto worker = [&] {
-      for (int i = next++; i < static_cast<int>(cameras.size()) && !stop; i = next++) {
-        try {
-          SearchCamera(video_dir, cameras[i], track, options, stop, &work[i]);
-        } catch (const Error&) {
-          work[i].error = std::current_exception();
-          stop = true;
-        } catch (const std::exception& e) {
-          std::filesystem::path file = FindFrameSource(video_dir, cameras[i]);
-          if (file.empty()) file = video_dir / cameras[i];
-          work[i].error = std::make_exception_ptr(Error(file, e.what()));
-          stop = true;
-        }
-      }
-    };
-    const int workers = std::max(1, std::min<int>(track.threads, cameras.size()));
-    std::vector<std::thread> pool;
-    for (int w = 1; w < workers; ++w) pool.emplace_back(worker);
-    worker();
-    for (std::thread& t : pool) t.join();
-    for (const CameraWork& w : work) {
-      if (w.error) std::rethrow_exception(w.error);
-    }
+    internal::ForEachCamera(video_dir, cameras, track.threads,
+                            [&](int i, const std::atomic<bool>& stop) {
+                              SearchCamera(video_dir, cameras[i], track, options, stop, &work[i]);
+                            });
 
     // Merge: the views found replace their tracked rows.
     long found_this_round = 0;

@@ -62,6 +62,7 @@ struct Crop {
   cv::Rect rect;
   double scale = 1;
   bool other_encoding = false;
+  double quad_decimate = 0;  // 0: DetectorOptions::quad_decimate
 };
 
 // A tag looked for in a crop (DetectAround's passes pick by its size).
@@ -105,10 +106,14 @@ class TemporalTracker {
   // A full-frame pass, then the region around the tags known or found searched again at
   // subject_scale for tags too small for the full pass.
   std::map<int, TagDetection> DetectScheduled(const cv::Mat& grey);
+  // Detects at scale 1 in the box around the wanted tags' crops, grown on each side by
+  // subject_grow times its larger side.
+  std::map<int, TagDetection> DetectRegion(const cv::Mat& grey, const std::vector<Wanted>& wanted);
   // Detects in the crops (merged where that saves pixels); when they would cost more than
   // roi_max_area_fraction of a full-frame pass and `or_full`, a full-frame pass instead.
+  // Time goes to `seconds` (thread CPU; default roi_s).
   std::map<int, TagDetection> DetectInCrops(const cv::Mat& grey, std::vector<Crop> crops,
-                                            bool or_full = true);
+                                            bool or_full = true, double* seconds = nullptr);
   // Detects in crops around the wanted tags at scale 1, then again around those not found
   // (TemporalOptions: scaled up when small, on the other encoding). Returns every accepted
   // tag found, wanted or not.
@@ -126,9 +131,15 @@ class TemporalTracker {
                  int frames_ahead, const cv::Size& size, double widen = 1) const;
   // Follows the tags `ids` from the previous frame into `grey`; returns those that pass.
   std::map<int, Quad> Flow(const cv::Mat& prev, const cv::Mat& grey, const std::vector<int>& ids);
-  // Follows quads (id, corners in `prev`, predicted corners in `grey`) into `grey`.
+  // Follows quads (id, corners in `prev`, predicted corners in `grey`) into `grey`: in
+  // groups whose regions (the quads and the reach of the flow's pyramid) overlap, so that
+  // pyramids are built only around the tags, each pixel once.
   std::map<int, Quad> FlowQuads(const cv::Mat& prev, const cv::Mat& grey,
                                 const std::vector<std::tuple<int, Quad, Quad>>& quads);
+  // One group: flow within the region its quads reach.
+  void FlowGroup(const cv::Mat& prev, const cv::Mat& grey,
+                 const std::vector<std::tuple<int, Quad, Quad>>& quads,
+                 std::map<int, Quad>* result);
   void Backfill(int id, int frame, const Quad& corners);
   PastFrame* Past(int frame);
   void Emit(int frame, int id, const Quad& corners, const cv::Point2d& center,
@@ -168,11 +179,11 @@ void TemporalTracker::Emit(int frame, int id, const Quad& corners, const cv::Poi
 
 std::map<int, TagDetection> TemporalTracker::DetectFull(const cv::Mat& grey) {
   ++out_->full_frame_passes;
-  const auto t0 = Clock::now();
+  const double c0 = ThreadCpuSeconds();
   std::map<int, TagDetection> best;
   KeepBest(detector_.DetectScaled(grey, t_.full_frame_scale, false, t_.full_frame_decimate),
            grey.size(), options_, out_, &best);
-  out_->full_frame_s += Seconds(t0, Clock::now());
+  out_->full_frame_s += ThreadCpuSeconds() - c0;
   return best;
 }
 
@@ -195,20 +206,40 @@ std::map<int, TagDetection> TemporalTracker::DetectScheduled(const cv::Mat& grey
   if (region.area() * t_.subject_scale * t_.subject_scale > grey.total()) {
     return found;
   }
-  for (auto& [id, d] : DetectInCrops(grey, {Crop{region, t_.subject_scale}}, false)) {
+  for (auto& [id, d] :
+       DetectInCrops(grey, {Crop{region, t_.subject_scale}}, false, &out_->subject_s)) {
     found.emplace(id, d);
   }
   if (t_.subject_other_encoding && options_.detector.linearize_srgb &&
       options_.detector.fit_edges_linear) {
-    for (auto& [id, d] : DetectInCrops(grey, {Crop{region, t_.subject_scale, true}}, false)) {
+    for (auto& [id, d] :
+         DetectInCrops(grey, {Crop{region, t_.subject_scale, true}}, false, &out_->subject_s)) {
       found.emplace(id, d);
     }
   }
   return found;
 }
 
+std::map<int, TagDetection> TemporalTracker::DetectRegion(const cv::Mat& grey,
+                                                          const std::vector<Wanted>& wanted) {
+  cv::Rect box;
+  for (const Wanted& w : wanted) box = box.empty() ? w.rect : (box | w.rect);
+  if (box.empty()) return {};
+  const double grow = t_.subject_grow * std::max(box.width, box.height);
+  const cv::Rect region =
+      cv::Rect(cv::Point(static_cast<int>(std::floor((box.x - grow) / align_)) * align_,
+                         static_cast<int>(std::floor((box.y - grow) / align_)) * align_),
+               cv::Point(static_cast<int>(std::ceil(box.br().x + grow)),
+                         static_cast<int>(std::ceil(box.br().y + grow)))) &
+      cv::Rect(0, 0, grey.cols, grey.rows);
+  ++out_->region_passes;
+  return DetectInCrops(grey, {Crop{region, 1.0, false, t_.region_decimate}}, false,
+                       &out_->region_s);
+}
+
 std::map<int, TagDetection> TemporalTracker::DetectInCrops(const cv::Mat& grey,
-                                                           std::vector<Crop> crops, bool or_full) {
+                                                           std::vector<Crop> crops, bool or_full,
+                                                           double* seconds) {
   // Merge two crops of one scale where their union costs no more pixels than both apart,
   // until no such pair is left. Others may overlap: a tag seen whole in two crops is the
   // same detection twice, and the larger margin is kept.
@@ -219,6 +250,7 @@ std::map<int, TagDetection> TemporalTracker::DetectInCrops(const cv::Mat& grey,
         const cv::Rect u = crops[i].rect | crops[j].rect;
         if (crops[i].scale == crops[j].scale &&
             crops[i].other_encoding == crops[j].other_encoding &&
+            crops[i].quad_decimate == crops[j].quad_decimate &&
             u.area() <= crops[i].rect.area() + crops[j].rect.area()) {
           crops[i].rect = u;
           crops.erase(crops.begin() + j);
@@ -234,14 +266,14 @@ std::map<int, TagDetection> TemporalTracker::DetectInCrops(const cv::Mat& grey,
     return DetectFull(grey);
   }
 
-  const auto t0 = Clock::now();
+  const double c0 = ThreadCpuSeconds();
   std::map<int, TagDetection> best;
   const double b = options_.filter.border_px;
   for (const Crop& crop : crops) {
     const cv::Rect& r = crop.rect;
     ++out_->roi_passes;
     std::vector<TagDetection> found =
-        detector_.DetectScaled(grey(r), crop.scale, crop.other_encoding);
+        detector_.DetectScaled(grey(r), crop.scale, crop.other_encoding, crop.quad_decimate);
     std::vector<TagDetection> inside;
     for (TagDetection& d : found) {
       // A tag cut by an edge of the crop that is not the image's is left to flow or to a
@@ -263,7 +295,7 @@ std::map<int, TagDetection> TemporalTracker::DetectInCrops(const cv::Mat& grey,
     }
     KeepBest(inside, grey.size(), options_, out_, &best);
   }
-  out_->roi_s += Seconds(t0, Clock::now());
+  *(seconds != nullptr ? seconds : &out_->roi_s) += ThreadCpuSeconds() - c0;
   return best;
 }
 
@@ -321,7 +353,7 @@ std::map<int, TagDetection> TemporalTracker::DetectAround(const cv::Mat& grey,
 }
 
 bool TemporalTracker::VerifyAt(const cv::Mat& grey, int id, const Quad& start, TagDetection* d) {
-  const auto t0 = Clock::now();
+  const double c0 = ThreadCpuSeconds();
   auto image = tag_images_.find(id);
   if (image == tag_images_.end()) {
     image = tag_images_.emplace(id, TagImage(options_.detector.family, id)).first;
@@ -363,7 +395,7 @@ bool TemporalTracker::VerifyAt(const cv::Mat& grey, int id, const Quad& start, T
     }
   }
   if (ok) ++out_->verified;
-  out_->roi_s += Seconds(t0, Clock::now());
+  out_->verify_s += ThreadCpuSeconds() - c0;
   return ok;
 }
 
@@ -433,7 +465,47 @@ std::map<int, Quad> TemporalTracker::FlowQuads(
     const std::vector<std::tuple<int, Quad, Quad>>& quads) {
   std::map<int, Quad> result;
   if (quads.empty()) return result;
-  const auto t0 = Clock::now();
+  const double reach = (t_.flow_window_px / 2 + 2) * std::pow(2.0, t_.flow_levels);
+  // Each quad's region; regions merged while their union costs no more than both apart.
+  std::vector<std::pair<cv::Rect, std::vector<std::tuple<int, Quad, Quad>>>> groups;
+  for (const auto& q : quads) {
+    std::vector<cv::Point2f> points;
+    for (int k = 0; k < 4; ++k) {
+      points.emplace_back(std::get<1>(q)[k]);
+      points.emplace_back(std::get<2>(q)[k]);
+    }
+    const cv::Rect2d box = cv::boundingRect(points);
+    const cv::Rect r(cv::Point(static_cast<int>(std::floor(box.x - reach)),
+                               static_cast<int>(std::floor(box.y - reach))),
+                     cv::Point(static_cast<int>(std::ceil(box.br().x + reach)),
+                               static_cast<int>(std::ceil(box.br().y + reach))));
+    groups.push_back({r & cv::Rect(0, 0, grey.cols, grey.rows), {q}});
+  }
+  for (bool merged = true; merged;) {
+    merged = false;
+    for (size_t i = 0; i < groups.size() && !merged; ++i) {
+      for (size_t j = i + 1; j < groups.size(); ++j) {
+        const cv::Rect u = groups[i].first | groups[j].first;
+        if (u.area() <= groups[i].first.area() + groups[j].first.area()) {
+          groups[i].first = u;
+          groups[i].second.insert(groups[i].second.end(), groups[j].second.begin(),
+                                  groups[j].second.end());
+          groups.erase(groups.begin() + j);
+          merged = true;
+          break;
+        }
+      }
+    }
+  }
+  for (const auto& g : groups) FlowGroup(prev, grey, g.second, &result);
+  return result;
+}
+
+void TemporalTracker::FlowGroup(const cv::Mat& prev, const cv::Mat& grey,
+                                const std::vector<std::tuple<int, Quad, Quad>>& quads,
+                                std::map<int, Quad>* out) {
+  std::map<int, Quad>& result = *out;
+  const double c0 = ThreadCpuSeconds();
   std::vector<cv::Point2f> from, to, back;
   std::vector<int> ids;
   for (const auto& [id, start, predicted] : quads) {
@@ -487,8 +559,7 @@ std::map<int, Quad> TemporalTracker::FlowQuads(
     for (cv::Point2d& p : q.corners) p += cv::Point2d(offset);
     if (ok && RejectReason(q, grey.size(), options_.filter).empty()) result[ids[i]] = q.corners;
   }
-  out_->flow_s += Seconds(t0, Clock::now());
-  return result;
+  out_->flow_s += ThreadCpuSeconds() - c0;
 }
 
 void TemporalTracker::Backfill(int id, int frame, const Quad& corners) {
@@ -551,7 +622,9 @@ void TemporalTracker::Process(int frame, const cv::Mat& grey) {
   past_.push_back(PastFrame{frame, grey, false, {}});
   const PastFrame* previous = past_.size() >= 2 ? &past_[past_.size() - 2] : nullptr;
 
-  bool full = frame - last_full_ >= t_.full_frame_every;
+  bool full =
+      frame - last_full_ >= t_.full_frame_every || (t_.idle_full_frame_every > 0 && tags_.empty() &&
+                                                    frame - last_full_ >= t_.idle_full_frame_every);
   std::map<int, TagDetection> found;
   std::map<int, int> found_pass;   // the DetectAround pass that found a tag
   std::map<int, Quad> early_flow;  // flow_before_crops: flowed from the previous frame
@@ -605,7 +678,16 @@ void TemporalTracker::Process(int frame, const cv::Mat& grey) {
         }
       }
     } else if (!wanted.empty()) {
-      found = DetectAround(grey, wanted, false, &found_pass);
+      std::vector<Wanted> rest = wanted;
+      if (t_.region_every > 0 && (frame - last_full_) % t_.region_every == 0) {
+        // The region around the tags followed, at scale 1: the tags followed that the
+        // detector finds there and newcomers near them, in one pass.
+        found = DetectRegion(grey, wanted);
+        rest.erase(std::remove_if(rest.begin(), rest.end(),
+                                  [&](const Wanted& w) { return found.count(w.id) > 0; }),
+                   rest.end());
+      }
+      for (auto& [id, d] : DetectAround(grey, rest, false, &found_pass)) found.emplace(id, d);
     }
   }
 

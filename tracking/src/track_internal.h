@@ -5,6 +5,7 @@
 #include <atomic>
 #include <exception>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <opencv2/core.hpp>
 #include <string>
@@ -28,11 +29,15 @@ struct CameraTrack {
   long verified_flowed = 0;
   long full_frame_passes = 0;
   long roi_passes = 0;
+  long region_passes = 0;
   double decode_s = 0;
   double detect_s = 0;
   double detect_cpu_s = 0;
   double full_frame_s = 0;
   double roi_s = 0;
+  double subject_s = 0;
+  double region_s = 0;
+  double verify_s = 0;
   double flow_s = 0;
   std::exception_ptr error;
 };
@@ -50,6 +55,13 @@ void AppendTagRows(int frame, const std::string& camera, int id,
 // Counts what it rejects in `out`.
 void KeepBest(const std::vector<TagDetection>& found, const cv::Size& size,
               const TrackOptions& options, CameraTrack* out, std::map<int, TagDetection>* best);
+
+// Runs work(i, stop) for every camera i on up to `threads` threads (the caller's among them),
+// cameras handed out in turn. The first failure stops the others (`stop` turns true) and is
+// rethrown once all have ended, the lowest camera's first; an exception that is not an Error
+// becomes one naming the camera's video (FindFrameSource) under video_dir.
+void ForEachCamera(const std::filesystem::path& video_dir, const std::vector<std::string>& cameras,
+                   int threads, const std::function<void(int, const std::atomic<bool>&)>& work);
 
 // The per-camera loops: every frame full-frame, or temporal tracking.
 void TrackCameraFullFrame(const std::filesystem::path& video_dir, const std::string& camera,

@@ -184,6 +184,13 @@ bool TemporalOptions::IsValid(std::string* error) const {
     return Fail(error, "temporal.full_frame_decimate must be 0 or in [1, 8]");
   }
   if (!(subject_grow >= 0)) return Fail(error, "temporal.subject_grow must be >= 0");
+  if (region_every < 0) return Fail(error, "temporal.region_every must be >= 0");
+  if (idle_full_frame_every < 0) {
+    return Fail(error, "temporal.idle_full_frame_every must be >= 0");
+  }
+  if (!(region_decimate == 0 || (region_decimate >= 1 && region_decimate <= 8))) {
+    return Fail(error, "temporal.region_decimate must be 0 or in [1, 8]");
+  }
   if (!(roi_max_area_fraction > 0 && roi_max_area_fraction <= 1)) {
     return Fail(error, "temporal.roi_max_area_fraction must be in (0, 1]");
   }
@@ -286,6 +293,37 @@ void TrackCameraFullFrame(const fs::path& video_dir, const std::string& camera,
   }
 }
 
+void ForEachCamera(const fs::path& video_dir, const std::vector<std::string>& cameras, int threads,
+                   const std::function<void(int, const std::atomic<bool>&)>& work) {
+  const int n = static_cast<int>(cameras.size());
+  std::vector<std::exception_ptr> errors(n);
+  std::atomic<int> next{0};
+  std::atomic<bool> stop{false};
+  auto worker = [&] {
+    for (int i = next++; i < n && !stop; i = next++) {
+      try {
+        work(i, stop);
+      } catch (const Error&) {
+        errors[i] = std::current_exception();
+        stop = true;
+      } catch (const std::exception& e) {
+        fs::path file = FindFrameSource(video_dir, cameras[i]);
+        if (file.empty()) file = video_dir / cameras[i];
+        errors[i] = std::make_exception_ptr(Error(file, e.what()));
+        stop = true;
+      }
+    }
+  };
+  const int workers = std::max(1, std::min(threads, n));
+  std::vector<std::thread> pool;
+  for (int w = 1; w < workers; ++w) pool.emplace_back(worker);
+  worker();
+  for (std::thread& t : pool) t.join();
+  for (const std::exception_ptr& e : errors) {
+    if (e) std::rethrow_exception(e);
+  }
+}
+
 }  // namespace internal
 
 std::vector<Observation2d> TrackTake(const fs::path& video_dir,
@@ -354,11 +392,15 @@ std::vector<Observation2d> TrackTake(const fs::path& video_dir,
     s.verified_flowed += t.verified_flowed;
     s.full_frame_passes += t.full_frame_passes;
     s.roi_passes += t.roi_passes;
+    s.region_passes += t.region_passes;
     s.timing.decode_s += t.decode_s;
     s.timing.detect_s += t.detect_s;
     s.timing.detect_cpu_s += t.detect_cpu_s;
     s.timing.full_frame_s += t.full_frame_s;
     s.timing.roi_s += t.roi_s;
+    s.timing.subject_s += t.subject_s;
+    s.timing.region_s += t.region_s;
+    s.timing.verify_s += t.verify_s;
     s.timing.flow_s += t.flow_s;
     std::move(t.obs.begin(), t.obs.end(), std::back_inserter(obs));
   }

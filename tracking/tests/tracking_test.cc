@@ -1112,6 +1112,66 @@ TEST(TemporalTracking, NewcomerIsFoundBackwards) {
   EXPECT_EQ(summary.detections, 12 + 6);
 }
 
+// Region passes (region_every) find a newcomer near the tags followed in the frame it
+// appears, where otherwise it waits for the next full-frame pass and the backward search;
+// idle full-frame passes (idle_full_frame_every) find the first tag of a camera that saw
+// none soon after it appears.
+TEST(TemporalTracking, RegionAndIdlePassesFindNewcomersEarly) {
+  TempDir dir;
+  const auto video = dir.path() / "video";
+  std::filesystem::create_directories(video / "cam00");
+  std::filesystem::create_directories(video / "cam01");
+  for (int f = 0; f < 12; ++f) {
+    // cam00: tag 1 from the start, tag 2 below it from frame 6.
+    cv::Mat image = RenderUpright("tag36h11", 1, 6, 40 + 3 * f, 60, 400, 240);
+    if (f >= 6) {
+      cv::Mat other = RenderUpright("tag36h11", 2, 6, 120, 150, 400, 240);
+      cv::min(image, other, image);
+    }
+    // cam01: nothing until tag 3 appears at frame 3.
+    cv::Mat empty = f >= 3 ? RenderUpright("tag36h11", 3, 6, 200, 100 + f, 400, 240)
+                           : cv::Mat(240, 400, CV_8UC1, cv::Scalar(255));
+    char name[32];
+    std::snprintf(name, sizeof(name), "%06d.png", f);
+    cv::imwrite((video / "cam00" / name).string(), image);
+    cv::imwrite((video / "cam01" / name).string(), empty);
+  }
+  auto frames_of = [](const std::vector<Observation2d>& obs, int tag) {
+    std::set<int> frames;
+    for (const Observation2d& o : obs) {
+      if (o.tag == tag && o.source == "detected") frames.insert(o.frame);
+    }
+    return frames;
+  };
+  TrackOptions options;
+  options.threads = 1;
+  options.temporal = true;
+  options.temporal_options.full_frame_every = 10;
+  options.temporal_options.region_every = 1;
+  options.temporal_options.subject_grow = 1.0;  // the region reaches tag 2
+  options.temporal_options.idle_full_frame_every = 2;
+  TrackSummary summary;
+  auto obs = TrackTake(video, {"cam00"}, options, &summary);
+  EXPECT_EQ(frames_of(obs, 2), (std::set<int>{6, 7, 8, 9, 10, 11}));
+  EXPECT_EQ(summary.backfilled, 0);  // found in frame 6 itself
+  EXPECT_GT(summary.region_passes, 0);
+  obs = TrackTake(video, {"cam01"}, options, &summary);
+  EXPECT_EQ(frames_of(obs, 3), (std::set<int>{3, 4, 5, 6, 7, 8, 9, 10, 11}));
+  // Idle full-frame passes at 0 and 2, then 4, which finds tag 3: frame 3 backwards.
+  EXPECT_EQ(summary.backfilled, 1);
+  // Full-frame passes at 0, 2, 4 and on the last frame (Finish).
+  EXPECT_EQ(summary.full_frame_passes, 4);
+  // Without them: tag 2 waits for the pass at frame 10 (frames 6-9 backwards), tag 3 too.
+  options.temporal_options.region_every = 0;
+  options.temporal_options.idle_full_frame_every = 0;
+  obs = TrackTake(video, {"cam00"}, options, &summary);
+  EXPECT_EQ(frames_of(obs, 2), (std::set<int>{6, 7, 8, 9, 10, 11}));
+  EXPECT_EQ(summary.backfilled, 4);
+  EXPECT_EQ(summary.region_passes, 0);
+  obs = TrackTake(video, {"cam01"}, options, &summary);
+  EXPECT_EQ(summary.backfilled, 7);
+}
+
 TEST(TemporalTracking, OptionsAreChecked) {
   TrackOptions options;
   std::string error;
@@ -1129,6 +1189,14 @@ TEST(TemporalTracking, OptionsAreChecked) {
   EXPECT_FALSE(options.IsValid(&error));
   options.temporal_options.full_frame_decimate = 2;
   EXPECT_TRUE(options.IsValid(&error));
+  options.temporal_options.region_every = -1;
+  EXPECT_FALSE(options.IsValid(&error));
+  options = TrackOptions();
+  options.temporal_options.idle_full_frame_every = -1;
+  EXPECT_FALSE(options.IsValid(&error));
+  options = TrackOptions();
+  options.temporal_options.region_decimate = 0.5;
+  EXPECT_FALSE(options.IsValid(&error));
 }
 
 // ---------------------------------------------------------------------------------------

@@ -45,7 +45,8 @@ struct DetectorOptions {
 };
 
 // One detector (owns an apriltag_detector_t and its family). Not thread-safe: use one per
-// thread.
+// thread. The first one made sets glibc's malloc to keep blocks up to 64 MB in the heap
+// (the library's per-call working images; see apriltag.cc).
 class AprilTagDetector {
  public:
   explicit AprilTagDetector(const DetectorOptions& options);  // throws Error on bad family

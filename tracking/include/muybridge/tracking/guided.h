@@ -39,6 +39,27 @@ struct GuidedOptions {
   double min_contrast = 20;
   // Rounds: each triangulates again with the views found by the one before.
   int rounds = 2;
+  // Chasing (ChaseMissingViews, after the rounds): a view of a tag that its camera detected
+  // within chase_frames frames before or after it, but not in it, is looked for from there
+  // (0: not). The prediction (constant velocity from the two nearest detections, and the
+  // neighbouring frame's quad followed by optical flow) is read by FitKnownTag (search
+  // chase_search_px), else the detector runs in a tight crop around it (the quad's box grown
+  // by chase_crop_grow times its larger side + 6 px) at scale 1 and chase_scale, on both
+  // encodings: small tags next to dark surroundings are found in a tight crop and missed in
+  // a frame or a wide crop. Only the tag's own id, within chase_max_offset times its size of
+  // the prediction, is taken. Views read by FitKnownTag may lie closer to the image border
+  // than the geometry filter allows: their black square's corners chase_border_px inside
+  // (detections too, when their code read with no bit corrected).
+  // Standard take (line rig, 12 cameras, realistic), on the tracks temporal tracking and the
+  // guided rounds give: detection_rate 0.958 -> 0.977 at chase_frames 4 (1640 views
+  // searched, 1.5 s CPU; temporal detection took 8.6 s), 0.978 at 8 (2590 views, 3.0 s).
+  // Scale 1 and the other encoding as well found no more views at twice the cost.
+  int chase_frames = 4;
+  double chase_search_px = 3;
+  double chase_crop_grow = 0.75;
+  double chase_scale = 2;
+  double chase_max_offset = 0.5;
+  double chase_border_px = 1.5;
   bool IsValid(std::string* error) const;
 };
 
@@ -48,8 +69,12 @@ struct GuidedSummary {
   long replaced_tracked = 0;  // found views that had only `tracked` rows (those are dropped)
   double decode_s = 0;        // summed over threads
   double search_s = 0;        // triangulation, projection and FitKnownTag, summed
-  double search_cpu_s = 0;    // search_s as CPU time of the threads that did it
+  double search_cpu_s = 0;    // search_s as CPU time of the threads that did it (with chase)
   double wall_s = 0;
+  long chase_requests = 0;     // views searched by ChaseMissingViews
+  long chase_found = 0;        // of those, found (new `detected` views; counted in `found` too)
+  long chase_near_border = 0;  // of those, read by FitKnownTag inside the filter's border
+  double chase_cpu_s = 0;      // ChaseMissingViews' search (decoding excluded), CPU, summed
 };
 
 // Looks again for the views `obs` misses (see GuidedOptions) in the videos under video_dir
@@ -66,5 +91,21 @@ std::vector<Observation2d> GuidedDetect(const Rig& rig, const std::filesystem::p
                                         const std::map<std::string, int>& offsets,
                                         const TrackOptions& track, const GuidedOptions& options,
                                         GuidedSummary* summary);
+
+// Looks for the views of tags that their camera detected in nearby frames but not in them
+// (GuidedOptions::chase_*), frame by frame forwards, and backwards from each new detection
+// through the frames kept (chase_frames of them): a view found there seeds the next. Returns
+// `obs` with the views found added as `detected` rows (margin as FitKnownTag's or the
+// detector's) and their `tracked` rows removed, sorted by frame, camera, tag, corner. Frames
+// and offsets as GuidedDetect (cameras without a video are skipped); cameras in parallel
+// (track.threads), deterministic. Adds its
+// counts to `summary` (optional). Throws Error naming the file for a video that cannot be
+// read.
+std::vector<Observation2d> ChaseMissingViews(const std::filesystem::path& video_dir,
+                                             const std::vector<std::string>& cameras,
+                                             const std::vector<Observation2d>& obs,
+                                             const std::map<std::string, int>& offsets,
+                                             const TrackOptions& track,
+                                             const GuidedOptions& options, GuidedSummary* summary);
 
 }  // namespace muybridge::tracking

@@ -68,6 +68,9 @@ std::string RejectReason(const TagDetection& d, const cv::Size& size,
 // 0.997 instead of 0.929 (tracked_fraction 0.002), detection 4.4× faster.
 struct TemporalOptions {
   int full_frame_every = 30;  // full-frame detection at least every N frames, and on the last
+  // While a camera follows no tag (the subject not yet in its view), a full-frame pass at
+  // least every this many frames (0: full_frame_every only). Measured: see region_every.
+  int idle_full_frame_every = 0;
   // With DetectorOptions::fit_edges_linear (the corners are fitted edges either way), a tag
   // followed is first looked for without the detector: FitKnownTag from its predicted
   // corners (search verify_search_px), its cells read against its known code (at most
@@ -124,6 +127,21 @@ struct TemporalOptions {
   // full_frame_scale.
   double subject_scale = 2.0;
   double subject_grow = 0.25;
+  // Every region_every frames after a full-frame pass (0: never), the box around the crops
+  // of the tags followed, grown by subject_grow, is searched at scale 1 before the per-tag
+  // crops (which then look only for the tags it missed): newcomers near the subject are
+  // found in the frame they appear, not at the next full-frame pass. Measured with
+  // muybridge_track_bench (one thread, thread CPU on a loaded machine, guided detection
+  // without chasing), full_frame_every 30, region_every 2, idle_full_frame_every 6,
+  // subject_scale 1 against the pipeline's defaults (full_frame_every 4, none of these):
+  // standard line take 0.958 of visible views at 5.8 s against 0.959 at 7.5 s (full-frame
+  // detection 0.898 at 9.8 s); demo take 0.976 at 4.3 s against 0.973 at 3.5 s (full-frame
+  // 0.879 at 3.2 s). Not the default: slower on the ring, where the horse fills the view.
+  // The same with crop_search off: standard take 0.920 at 3.0-4.2 s over runs (1.8-3.2x
+  // faster than full-frame detection, no loss), demo take 0.956 at 2.1 s (1.4x).
+  int region_every = 0;
+  // The region passes find quads at this quad_decimate (0: DetectorOptions::quad_decimate).
+  double region_decimate = 0;
   // The subject region also with quads found on the linearized frame (as
   // retry_other_encoding).
   bool subject_other_encoding = true;
@@ -167,10 +185,14 @@ struct TrackTiming {
   // detect_s as CPU time of the threads that did it (a fairer measure on a busy machine).
   double detect_cpu_s = 0;
   double wall_s = 0;
-  // Temporal tracking's share of detect_s: full-frame passes, crop passes (the backward
-  // search included) and optical flow.
+  // Temporal tracking's share of detect_cpu_s (thread CPU time): full-frame passes, crop
+  // passes (the backward search included), the subject region searched after full-frame
+  // passes, FitKnownTag at predicted or flowed corners, and optical flow.
   double full_frame_s = 0;
   double roi_s = 0;
+  double subject_s = 0;
+  double region_s = 0;  // TemporalOptions::region_every's passes
+  double verify_s = 0;
   double flow_s = 0;
 };
 
@@ -187,6 +209,7 @@ struct TrackSummary {
   long verified_flowed = 0;    // of those, from flowed corners (TemporalOptions::verify_flowed)
   long full_frame_passes = 0;  // full-frame detections (image × camera)
   long roi_passes = 0;         // crop detections
+  long region_passes = 0;      // TemporalOptions::region_every's region detections
   TrackTiming timing;
 };
 
