@@ -19,7 +19,7 @@ endif()
 
 if(MUYBRIDGE_BUILD_TESTS)
   add_executable(muybridge_synth_test tests/synth_test.cc tests/rigs_test.cc tests/horse_test.cc
-    tests/human_test.cc tests/realism_test.cc)
+    tests/human_test.cc tests/realism_test.cc tests/calib_path_test.cc)
   target_link_libraries(muybridge_synth_test PRIVATE muybridge_synth GTest::gtest_main)
   # The CMU BVH clips (human_test skips its --bvh test when they are absent).
   target_compile_definitions(muybridge_synth_test

@@ -271,8 +271,14 @@ json CalibrationFigures(const fs::path& dir, const fs::path& truth) {
     const int ti = tru.Find(c.name);
     if (ti < 0) return j;
     const Camera& t = tru.cameras[ti];
-    max_c = std::max(max_c, (c.center_in_world() - t.center_in_world()).norm());
-    max_r = std::max(max_r, ik::RotationAngleBetween(c.R, t.R));
+    const double dc = (c.center_in_world() - t.center_in_world()).norm();
+    const double dr = ik::RotationAngleBetween(c.R, t.R);
+    max_c = std::max(max_c, dc);
+    max_r = std::max(max_r, dr);
+    if (j["per_camera"].contains(c.name)) {
+      j["per_camera"][c.name]["center_error_mm"] = dc * 1000.0;
+      j["per_camera"][c.name]["rotation_error_deg"] = dr * 180.0 / M_PI;
+    }
     ce.push_back(c.center_in_world());
     ct.push_back(t.center_in_world());
   }

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <utility>
+#include <vector>
 
 #include "muybridge/capture/io.h"
 
@@ -30,43 +31,61 @@ int FamilySize(const std::string& family) {
 
 int BoardSpec::Index(int tag_id) const {
   const int i = tag_id - first_id;
-  return i >= 0 && i < num_tags() ? i : -1;
+  if (i >= 0 && i < num_tags()) return i;
+  const int j = tag_id - back_first_id;
+  if (two_faced() && j >= 0 && j < num_tags()) return num_tags() + j;
+  return -1;
+}
+
+int BoardSpec::Face(int tag_id) const {
+  const int i = Index(tag_id);
+  return i < 0 ? -1 : i / num_tags();
+}
+
+std::vector<int> BoardSpec::TagIds() const {
+  std::vector<int> ids;
+  for (int i = 0; i < num_tags(); ++i) ids.push_back(first_id + i);
+  if (two_faced())
+    for (int i = 0; i < num_tags(); ++i) ids.push_back(back_first_id + i);
+  return ids;
 }
 
 Eigen::Vector3d BoardSpec::TagCenterInBoard(int tag_id) const {
-  const int i = Index(tag_id);
-  if (i < 0) throw Error("board: tag " + std::to_string(tag_id) + " is not on the board");
-  const int row = i / cols, col = i % cols;
-  return Eigen::Vector3d((col - 0.5 * (cols - 1)) * pitch(), 0.0,
-                         (row - 0.5 * (rows - 1)) * pitch());
+  return BoardFromTag(tag_id).translation();
 }
 
 Eigen::Vector3d BoardSpec::CornerInBoard(int tag_id, int k) const {
-  const Eigen::Vector3d c = TagCenterInBoard(tag_id);
   const double h = 0.5 * tag_size;
-  switch (k) {
-    case -1:
-      return c;
-    case 0:
-      return c + Eigen::Vector3d(-h, 0, h);
-    case 1:
-      return c + Eigen::Vector3d(h, 0, h);
-    case 2:
-      return c + Eigen::Vector3d(h, 0, -h);
-    case 3:
-      return c + Eigen::Vector3d(-h, 0, -h);
-    default:
-      throw Error("board: corner " + std::to_string(k) + " does not exist (0-3, -1)");
-  }
+  // Corner k in the tag's frame (x right, y up): 0 bottom-left, then counter-clockwise.
+  static const double kSign[4][2] = {{-1, -1}, {1, -1}, {1, 1}, {-1, 1}};
+  if (k < -1 || k > 3)
+    throw Error("board: corner " + std::to_string(k) + " does not exist (0-3, -1)");
+  const Eigen::Isometry3d T = BoardFromTag(tag_id);
+  if (k < 0) return T.translation();
+  return T * Eigen::Vector3d(kSign[k][0] * h, kSign[k][1] * h, 0);
 }
 
 Eigen::Isometry3d BoardSpec::BoardFromTag(int tag_id) const {
+  const int index = Index(tag_id);
+  if (index < 0) throw Error("board: tag " + std::to_string(tag_id) + " is not on the board");
+  const bool back = index >= num_tags();
+  const int i = index % num_tags();
+  const int row = i / cols, col = i % cols;
+  const double x = (col - 0.5 * (cols - 1)) * pitch(), z = (row - 0.5 * (rows - 1)) * pitch();
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   // Columns: the tag's x, y (up) and z (out of the face) in board coordinates.
-  T.linear() << 1, 0, 0,  //
-      0, 0, 1,            //
-      0, -1, 0;
-  T.translation() = TagCenterInBoard(tag_id);
+  if (!back) {
+    T.linear() << 1, 0, 0,  //
+        0, 0, 1,            //
+        0, -1, 0;
+    T.translation() = Eigen::Vector3d(x, 0.0, z);
+  } else {
+    // Seen from the back, the columns run along board -x.
+    T.linear() << -1, 0, 0,  //
+        0, 0, -1,            //
+        0, -1, 0;
+    T.translation() = Eigen::Vector3d(-x, -thickness, z);
+  }
   return T;
 }
 
@@ -85,6 +104,16 @@ bool BoardSpec::IsValid(std::string* error) const {
     return fail("ids " + std::to_string(first_id) + "-" +
                 std::to_string(first_id + num_tags() - 1) + " do not all exist in " + family +
                 " (" + std::to_string(n) + " codes)");
+  if (two_faced()) {
+    if (!(thickness >= 0) || !std::isfinite(thickness))
+      return fail("'thickness' must be zero or positive");
+    if (back_first_id < first_id + num_tags() && first_id < back_first_id + num_tags())
+      return fail("the back's ids overlap the front's");
+    if (n > 0 && back_first_id + num_tags() > n)
+      return fail("back ids " + std::to_string(back_first_id) + "-" +
+                  std::to_string(back_first_id + num_tags() - 1) + " do not all exist in " +
+                  family + " (" + std::to_string(n) + " codes)");
+  }
   return true;
 }
 
@@ -98,6 +127,11 @@ BoardSpec ReadBoard(const fs::path& path) {
   b.tag_size = JsonGet<double>(j, "tag_size", path);
   b.gap = JsonGet<double>(j, "gap", path);
   b.first_id = JsonGet<int>(j, "first_id", path);
+  if (j.contains("back_first_id")) {
+    b.back_first_id = JsonGet<int>(j, "back_first_id", path);
+    if (b.back_first_id < 0) throw Error(path, "'back_first_id' must not be negative");
+    b.thickness = JsonGet<double>(j, "thickness", path);
+  }
   std::string why;
   if (!b.IsValid(&why)) throw Error(path, why);
   return b;
@@ -106,8 +140,9 @@ BoardSpec ReadBoard(const fs::path& path) {
 void WriteBoard(const fs::path& path, const BoardSpec& b) {
   std::string why;
   if (!b.IsValid(&why)) throw Error(path, "not written: " + why);
-  const nlohmann::json j = {{"family", b.family},     {"rows", b.rows}, {"cols", b.cols},
-                            {"tag_size", b.tag_size}, {"gap", b.gap},   {"first_id", b.first_id}};
+  nlohmann::json j = {{"family", b.family},     {"rows", b.rows}, {"cols", b.cols},
+                      {"tag_size", b.tag_size}, {"gap", b.gap},   {"first_id", b.first_id}};
+  if (b.two_faced()) j["back_first_id"] = b.back_first_id, j["thickness"] = b.thickness;
   WriteFileAtomic(path, j.dump(2) + "\n");
 }
 

@@ -117,7 +117,8 @@ struct View {
   int camera = 0;
   int frame = 0;
   std::vector<TagObs> tags;
-  bool usable = false;                                               // enough tags
+  int face = 0;         // the board's face it saw (0 front, 1 back of a two-faced board)
+  bool usable = false;  // enough tags
   bool dropped = false;                                              // an outlier
   Eigen::Isometry3d cam_from_board = Eigen::Isometry3d::Identity();  // from solvePnP
   bool active() const { return usable && !dropped; }
@@ -135,19 +136,25 @@ struct CameraState {
   int dropped_tags = 0;
 };
 
-// Board corners in the board's plane coordinates (x, z, -y) = (x, z, 0), as
-// cv::calibrateCamera wants a planar target at z = 0. plane_from_board is this rotation.
-Eigen::Matrix3d PlaneFromBoard() {
-  Eigen::Matrix3d M;
-  M << 1, 0, 0,  //
-      0, 0, 1,   //
+// Board corners in the coordinates of the plane of the face a view saw, (x, z, -y) for the
+// front (so (x, z, 0)), as cv::calibrateCamera wants a planar target at z = 0; the back (a
+// two-faced board) turned about board z onto the front's plane first. plane_from_board is
+// this transform.
+Eigen::Isometry3d PlaneFromBoard(const BoardSpec& board, int face) {
+  Eigen::Isometry3d M = Eigen::Isometry3d::Identity();
+  M.linear() << 1, 0, 0,  //
+      0, 0, 1,            //
       0, -1, 0;
-  return M;
+  if (face == 0) return M;
+  Eigen::Isometry3d flip = Eigen::Isometry3d::Identity();
+  flip.linear() = Eigen::Vector3d(-1, -1, 1).asDiagonal();  // Rz(180°): back onto front
+  flip.translation() = Eigen::Vector3d(0, -board.thickness, 0);
+  return M * flip;
 }
 
 void ViewPoints(const View& v, const BoardSpec& board, std::vector<cv::Point3d>* obj,
                 std::vector<cv::Point2d>* img) {
-  const Eigen::Matrix3d M = PlaneFromBoard();
+  const Eigen::Isometry3d M = PlaneFromBoard(board, v.face);
   obj->clear();
   img->clear();
   for (const auto& t : v.tags) {
@@ -160,16 +167,18 @@ void ViewPoints(const View& v, const BoardSpec& board, std::vector<cv::Point3d>*
   }
 }
 
-Eigen::Isometry3d CamFromBoard(const cv::Mat& rvec, const cv::Mat& tvec) {
+Eigen::Isometry3d CamFromBoard(const cv::Mat& rvec, const cv::Mat& tvec,
+                               const Eigen::Isometry3d& plane_from_board) {
   cv::Mat Rcv;
   cv::Rodrigues(rvec, Rcv);
   Eigen::Matrix3d R;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) R(r, c) = Rcv.at<double>(r, c);
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = R * PlaneFromBoard();  // cam_from_plane · plane_from_board
-  T.translation() = Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
-  return T;
+  Eigen::Isometry3d cam_from_plane = Eigen::Isometry3d::Identity();
+  cam_from_plane.linear() = R;
+  cam_from_plane.translation() =
+      Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
+  return cam_from_plane * plane_from_board;
 }
 
 // RMS reprojection (pixels) of each active tag of a view under a pose and intrinsics.
@@ -219,7 +228,7 @@ double FitViewPose(View* v, const BoardSpec& board, const cv::Mat& K, const cv::
       return std::numeric_limits<double>::infinity();
     cv::solvePnPRefineLM(obj, img, K, dist, rvec, tvec);
     const std::vector<double> rms = TagRms(*v, board, K, dist, rvec, tvec);
-    v->cam_from_board = CamFromBoard(rvec, tvec);
+    v->cam_from_board = CamFromBoard(rvec, tvec, PlaneFromBoard(board, v->face));
     const double median = Median(rms);
     bool changed = false;
     size_t i = 0;
@@ -919,6 +928,16 @@ Rig Calibrate(const std::vector<BoardObservation>& observations,
       for (auto& [frame, v] : views[c]) {
         std::sort(v.tags.begin(), v.tags.end(),
                   [](const TagObs& a, const TagObs& b) { return a.tag < b.tag; });
+        // A two-faced board: one camera sees one face (both only edge-on, where tags are
+        // unreliable); the face with more tags is the view's, the other's tags are ignored.
+        int back = 0;
+        for (const auto& t : v.tags) back += board.Face(t.tag) == 1;
+        v.face = 2 * back > static_cast<int>(v.tags.size()) ? 1 : 0;
+        const size_t before = v.tags.size();
+        v.tags.erase(std::remove_if(v.tags.begin(), v.tags.end(),
+                                    [&](const TagObs& t) { return board.Face(t.tag) != v.face; }),
+                     v.tags.end());
+        ignored += static_cast<int>(before - v.tags.size());
         v.usable = static_cast<int>(v.tags.size()) >= o.min_tags_per_view;
         cams[c].views.push_back(std::move(v));
       }

@@ -145,3 +145,71 @@ TEST(Board, JsonRoundTripAndErrors) {
 
 }  // namespace
 }  // namespace muybridge
+
+namespace muybridge {
+namespace {
+
+// A two-faced board: the back's grid as seen from the back (the board turned about its
+// vertical axis), in the plane y = -thickness, normals along -y; ids, faces and JSON.
+TEST(Board, TwoFaced) {
+  BoardSpec b;
+  b.rows = 2;
+  b.cols = 3;
+  b.tag_size = 0.1;
+  b.gap = 0.02;
+  b.first_id = 10;
+  b.back_first_id = 16;
+  b.thickness = 0.01;
+  std::string why;
+  ASSERT_TRUE(b.IsValid(&why)) << why;
+  EXPECT_EQ(b.Index(15), 5);
+  EXPECT_EQ(b.Index(16), 6);
+  EXPECT_EQ(b.Index(21), 11);
+  EXPECT_EQ(b.Index(22), -1);
+  EXPECT_EQ(b.Face(12), 0);
+  EXPECT_EQ(b.Face(17), 1);
+  EXPECT_EQ(b.Face(9), -1);
+  EXPECT_EQ(b.TagIds(), (std::vector<int>{10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21}));
+  // The back's top-left tag (as the back is seen) lies behind the front's top-right one.
+  const Eigen::Vector3d front_top_right = b.TagCenterInBoard(12);
+  const Eigen::Vector3d back_top_left = b.TagCenterInBoard(16);
+  EXPECT_TRUE(back_top_left.isApprox(front_top_right + Eigen::Vector3d(0, -0.01, 0), 1e-12));
+  // Seen from the back (from -y, upright), corner 0 is bottom-left: the larger board x
+  // (left as seen from behind) and the larger z (down); corner 1 bottom-right, smaller x.
+  const Eigen::Vector3d c0 = b.CornerInBoard(16, 0), c1 = b.CornerInBoard(16, 1),
+                        c2 = b.CornerInBoard(16, 2);
+  EXPECT_NEAR(c0.x() - back_top_left.x(), 0.05, 1e-12);
+  EXPECT_NEAR(c0.z() - back_top_left.z(), 0.05, 1e-12);
+  EXPECT_NEAR(c1.x() - back_top_left.x(), -0.05, 1e-12);
+  EXPECT_NEAR(c2.z() - back_top_left.z(), -0.05, 1e-12);
+  EXPECT_NEAR(c0.y(), -0.01, 1e-12);
+  // The tag frame is proper and its normal points out of the back.
+  const Eigen::Matrix3d R = b.BoardFromTag(16).linear();
+  EXPECT_NEAR(R.determinant(), 1.0, 1e-12);
+  EXPECT_TRUE(R.col(2).isApprox(Eigen::Vector3d(0, -1, 0)));
+  // Overlapping ids and a negative thickness are invalid.
+  BoardSpec bad = b;
+  bad.back_first_id = 14;
+  EXPECT_FALSE(bad.IsValid(&why));
+  EXPECT_NE(why.find("overlap"), std::string::npos) << why;
+  bad = b;
+  bad.thickness = -0.01;
+  EXPECT_FALSE(bad.IsValid(&why));
+  // JSON: the back's keys round-trip, and a one-faced board writes none.
+  const fs::path dir =
+      fs::temp_directory_path() / ("muybridge_board_test2_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  WriteBoard(dir / "board.json", b);
+  const BoardSpec r = ReadBoard(dir / "board.json");
+  EXPECT_EQ(r.back_first_id, 16);
+  EXPECT_EQ(r.thickness, 0.01);
+  BoardSpec one = b;
+  one.back_first_id = -1;
+  WriteBoard(dir / "one.json", one);
+  EXPECT_FALSE(ReadJsonFile(dir / "one.json").contains("back_first_id"));
+  EXPECT_EQ(ReadBoard(dir / "one.json").back_first_id, -1);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace muybridge

@@ -89,7 +89,9 @@ Eigen::Isometry3d BoardPose(int frame) {
 bool SeeTag(const Camera& cam, const BoardSpec& board, const Eigen::Isometry3d& world_from_board,
             int tag, std::array<Eigen::Vector2d, 4>* corners) {
   const Eigen::Vector3d center = world_from_board * board.TagCenterInBoard(tag);
-  const Eigen::Vector3d normal = world_from_board.rotation() * Eigen::Vector3d::UnitY();
+  // The tag's own normal: board +y on the front, -y on the back of a two-faced board.
+  const Eigen::Vector3d normal =
+      world_from_board.rotation() * board.BoardFromTag(tag).linear().col(2);
   const Eigen::Vector3d to_cam = (cam.center_in_world() - center).normalized();
   if (normal.dot(to_cam) < std::cos(75 * kPi / 180)) return false;
   for (int k = 0; k < 4; ++k) {
@@ -117,11 +119,11 @@ std::vector<BoardObservation> ViewOf(const Synthetic& s, int c, int frame,
                                      const Eigen::Isometry3d& world_from_board, std::mt19937* rng) {
   std::normal_distribution<double> noise(0.0, kNoisePx);
   std::vector<BoardObservation> view;
-  for (int i = 0; i < s.board.num_tags(); ++i) {
+  for (const int id : s.board.TagIds()) {
     BoardObservation ob;
     ob.camera = c;
     ob.frame = frame;
-    ob.tag = s.board.first_id + i;
+    ob.tag = id;
     if (!SeeTag(s.truth.cameras[c], s.board, world_from_board, ob.tag, &ob.corners)) continue;
     for (auto& p : ob.corners) p += Eigen::Vector2d(noise(*rng), noise(*rng));
     view.push_back(ob);
@@ -329,6 +331,84 @@ TEST(Calibration, EstimatesK3WhenAsked) {
       "measured (k3 free): max centre error %.3f mm, max rotation error %.4f deg, max "
       "reprojection error over the volume %.3f px, rms %.3f px\n",
       max_center_mm, max_rot_deg, max_lens_px, summary.rms_px);
+}
+
+// Two lines of 3 cameras facing each other across a 6 m track (the muybridge-line rig's
+// shape): the board, upright between them and walked along the track, shows its front to one
+// line and its back to the other. With tags on the back the lines are linked and the rig is
+// recovered; without them (the same frames, the back's tags unseen) the graph falls apart.
+TEST(Calibration, TwoFacedBoardLinksFacingLines) {
+  Synthetic s;
+  s.board.rows = 5;
+  s.board.cols = 7;
+  s.board.tag_size = 0.08;
+  s.board.gap = 0.02;
+  s.board.first_id = 300;
+  s.board.back_first_id = 335;
+  s.board.thickness = 0.01;
+  for (int i = 0; i < 6; ++i) {
+    Camera cam;
+    char name[16];
+    std::snprintf(name, sizeof(name), "cam%02d", i);
+    cam.name = name;
+    cam.width = 1280;
+    cam.height = 720;
+    const double fx = 1000 + 30 * std::sin(1.3 * i);
+    cam.K << fx, 0, 640 + 6 * std::cos(i), 0, fx, 360 + 5 * std::sin(i), 0, 0, 1;
+    cam.dist = {-0.1 + 0.02 * i, 0.01, 2e-4 * std::cos(i), -2e-4 * std::sin(i), 0};
+    const double side = i < 3 ? -1 : 1, z = 1.5 * (i % 3);
+    const Eigen::Vector3d center(3.0 * side, 1.6, z);
+    cam.R = LookAt(center, Eigen::Vector3d(0, 0.9, z));
+    cam.t = -cam.R * center;
+    s.truth.cameras.push_back(cam);
+    s.names.push_back(cam.name);
+    s.sizes.emplace_back(cam.width, cam.height);
+  }
+  std::mt19937 rng(11);
+  auto pose = [](int f) {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    if (f >= 100) return T;  // 20 frames face up on the ground at the origin
+    const double u = f / 100.0;
+    // Upright (tilt 90°) with its front towards -x (yaw -90°), turned ±30° and tilted ±20°.
+    T.linear() =
+        (Eigen::AngleAxisd(-kPi / 2 + 0.5 * std::sin(2 * kPi * 5 * u), Eigen::Vector3d::UnitY()) *
+         Eigen::AngleAxisd(kPi / 2 + 0.35 * std::sin(2 * kPi * 7 * u), Eigen::Vector3d::UnitX()))
+            .toRotationMatrix();
+    T.translation() = Eigen::Vector3d(0.3 * std::sin(2 * kPi * 3 * u),
+                                      1.0 + 0.3 * std::sin(2 * kPi * 4 * u), -0.3 + 3.6 * u);
+    return T;
+  };
+  for (int f = 0; f < 120; ++f)
+    for (int c = 0; c < 6; ++c) {
+      const auto v = ViewOf(s, c, f, pose(f), &rng);
+      s.obs.insert(s.obs.end(), v.begin(), v.end());
+    }
+  int back = 0;
+  for (const auto& ob : s.obs) back += s.board.Face(ob.tag) == 1;
+  ASSERT_GT(back, 1000);  // the far line sees the back
+  CalibrationSummary summary;
+  const Rig rig = Calibrate(s.obs, s.names, s.sizes, s.board, CalibrationOptions{}, &summary);
+  std::printf("%s", summary.BriefReport().c_str());
+  for (size_t i = 0; i < rig.cameras.size(); ++i) {
+    const Camera& est = rig.cameras[i];
+    const Camera& tru = s.truth.cameras[i];
+    const double center_mm = (est.center_in_world() - tru.center_in_world()).norm() * 1000;
+    const double rot_deg = RotationErrorDeg(est.R, tru.R);
+    std::printf("  %s: centre %.3f mm, rotation %.4f deg\n", est.name.c_str(), center_mm, rot_deg);
+    // 0.2 px noise: the acceptance's 5 mm and 0.1° with room (the ring test sees 1.3 mm).
+    EXPECT_LT(center_mm, 5.0) << est.name;
+    EXPECT_LT(rot_deg, 0.1) << est.name;
+  }
+  EXPECT_LT(summary.rms_px, 0.3);
+  // A one-faced board (the back's ids unknown): the far line is cut off from the near one.
+  BoardSpec front_only = s.board;
+  front_only.back_first_id = -1;
+  try {
+    Calibrate(s.obs, s.names, s.sizes, front_only, CalibrationOptions{}, nullptr);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("not connected"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Calibration, DisconnectedCameraIsNamed) {

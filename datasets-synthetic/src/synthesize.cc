@@ -383,13 +383,19 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
       std::vector<std::vector<std::vector<TagView>>> calib_views;
       Sequence board_seq;
       board_seq.skeleton = &board_skeleton;
-      // Between frames (the exposure's instants) the board's DOFs are interpolated linearly.
+      // Between frames (the exposure's instants) the board's DOFs are interpolated linearly,
+      // except across a cut between two shots of the sequence (BoardPath: a step over 5 cm or
+      // 3° in a DOF), where each frame holds its own pose, as a still board would show.
       board_seq.pose_at_frame = [&board_motion](double f) {
         const auto& p = board_motion.poses;
         const double x = std::clamp(f, 0.0, static_cast<double>(p.size() - 1));
         const size_t a = std::min(static_cast<size_t>(x), p.size() - 1);
         const size_t b = std::min(a + 1, p.size() - 1);
         const double w = x - static_cast<double>(a);
+        const Eigen::VectorXd step = (p[b] - p[a]).cwiseAbs();
+        if (step.head<3>().maxCoeff() > 0.05 ||
+            step.tail(step.size() - 3).maxCoeff() > 3 * M_PI / 180)
+          return Eigen::VectorXd(w < 0.5 ? p[a] : p[b]);
         return Eigen::VectorXd((1 - w) * p[a] + w * p[b]);
       };
       board_seq.frames = options.calib_frames;

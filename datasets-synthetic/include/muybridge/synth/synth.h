@@ -128,31 +128,46 @@ Rig MakeRig(const std::string& name, int count, int width, int height, const Sce
 // ---- Calibration board -------------------------------------------------------------------
 
 // The board synthetic takes film in calib/: 5 x 7 tag36h11 tags of 8 cm with 2 cm gaps
-// (their white borders touch), ids from 300.
+// (their white borders touch), ids from 300, and two-faced: the same grid on the back, ids
+// from 335, 1 cm behind the front (BoardSpec::back_first_id, thickness), so that cameras
+// facing each other see the board at once.
 BoardSpec SynthBoardSpec();
 // The board for `rig`: the default one when, lying on the ground at the origin, its median
 // tag's shortest edge is at least 24 px in every camera that sees it within 72° of its
 // normal (or within 2° of the least oblique camera, when none does; and for images under
 // 640 px wide, where no board helps); otherwise 4 x 6 tags of
-// the smallest whole-centimetre size (up to 40 cm) that reaches it, gaps a quarter of a tag.
+// the smallest whole-centimetre size (up to 40 cm) that reaches it, gaps a quarter of a tag
+// (two-faced too, the back's ids following the front's).
 // calib/board.json records the spec, so the calibrator reads whatever it is.
 BoardSpec SynthBoardSpec(const Rig& rig);
 // The board's plate is printed white, like the tags' borders.
 constexpr double kBoardAlbedo = 0.8;
 // The board as a skeleton for the renderer: one free root "board" (Euler order yxz, so the
-// zero pose is world_from_board = identity) whose body is the plate (1 cm thick, its front
-// in the tags' plane y = 0; render it with segment_albedo = {kBoardAlbedo}) and whose markers are
-// the board's tags (ik::Marker pose = BoardFromTag, size = tag_size), in id order.
+// zero pose is world_from_board = identity) whose body is the plate (1 cm thick, or the
+// two-faced board's thickness, its front in the tags' plane y = 0, its back in the back tags'
+// plane; render it with segment_albedo = {kBoardAlbedo}) and whose markers are the board's
+// tags (ik::Marker pose = BoardFromTag, size = tag_size), the front's then the back's.
 ik::Skeleton BoardSkeleton(const BoardSpec& board);
 // The board's motion over `frames` frames (frames >= kCalibGroundFrames + 16): a smooth path
 // through the capture volume (a full turn about the vertical, tilts of ±40°, across the
 // volume), then down onto the ground, then still, face up at the world origin (the zero
 // pose, world_from_board = identity) for the last SynthOptions::kCalibGroundFrames frames.
 std::vector<Eigen::VectorXd> BoardPath(const Scene& scene, int frames);
-// The same path fitted to `rig` and `board`: it sweeps the spread of the points the cameras
-// look at (at least ±0.6 volume radii about the volume centre, as above), with two turns
-// about the vertical when that spread is wide (a line), and the upright board's lowest edge
-// stays clear of the ground.
+// The sequence for `rig` and `board` (`frames` >= kCalibGroundFrames + 16), as an operator
+// films a calibration, in shots (the board jumps between shots; Synthesize renders no
+// motion blur across a jump):
+//  - stations: for every camera, each of its 3 nearest cameras and the nearest camera that
+//    faces it (axes more than 120° apart), the upright board where both see all of it
+//    largest and least obliquely (facing between them, or a face to each), at the volume
+//    centre's height (its lowest edge 10 cm clear of the ground), tilted by up to ±25° up
+//    and ±35° about its vertical from visit to visit;
+//  - close-ups: per camera, the board brought near, 60-85 % of the image wide, tilted
+//    30-40°, pushed into each image corner and then each edge, so that its outermost tags
+//    come to a fifth of a tag from the image's corners (up to 12 per camera, at most half of
+//    the moving frames; all of them when no pair has a station, e.g. one camera);
+//  - stations and close-ups interleaved evenly, then the board still, face up at the origin
+//    (the zero pose) for the last kCalibGroundFrames frames.
+// Deterministic: the same rig and board give the same path.
 std::vector<Eigen::VectorXd> BoardPath(const Scene& scene, const Rig& rig,
                                        const BoardSpec& board, int frames);
 
