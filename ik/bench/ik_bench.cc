@@ -122,9 +122,11 @@ BENCHMARK(BM_GradientDescentFrame)->Unit(benchmark::kMicrosecond);
 
 // The whole take through SolveSequence, as `muybridge solve` runs it; counters: ms per
 // frame, and against truth the largest DOF error (degrees) and the RMS geodesic joint error.
-void SolveTake(benchmark::State& state, const Take& take, bool ceres, bool smooth) {
-  auto solver = ceres ? MakeCeresSolver(take.s, IkOptions{})
-                      : MakeGradientDescentSolver(take.s, GradientDescentOptions{});
+void SolveTake(benchmark::State& state, const Take& take, bool ceres, bool smooth,
+               bool uncompressed = false) {
+  auto solver = uncompressed ? internal::MakeCeresSolverUncompressed(take.s, IkOptions{})
+                : ceres      ? MakeCeresSolver(take.s, IkOptions{})
+                             : MakeGradientDescentSolver(take.s, GradientDescentOptions{});
   const int frames = static_cast<int>(take.frames.size());
   std::vector<FrameResult> res;
   IkSummary summary, smooth_summary;
@@ -207,6 +209,11 @@ void RegisterSubject(const std::string& name, const std::string& path) {
       ->Iterations(20);
   benchmark::RegisterBenchmark(("BM_CeresSequence/" + name).c_str(),
                                [take](benchmark::State& st) { SolveTake(st, *take, true, false); })
+      ->Unit(benchmark::kMillisecond);
+  // The same with MarkerCost's 12 residuals per tag (uncompressed), for the ratio.
+  benchmark::RegisterBenchmark(
+      ("BM_CeresSequenceUncompressed/" + name).c_str(),
+      [take](benchmark::State& st) { SolveTake(st, *take, true, false, true); })
       ->Unit(benchmark::kMillisecond);
   benchmark::RegisterBenchmark(("BM_CeresSmoothedSequence/" + name).c_str(),
                                [take](benchmark::State& st) { SolveTake(st, *take, true, true); })

@@ -297,7 +297,6 @@ namespace {
 using internal::BlockLayout;
 using internal::IsQuaternionJoint;
 using internal::MarkerCost;
-using internal::ParameterBlockSize;
 
 class InbetweenSolver {
  public:
@@ -345,51 +344,15 @@ InbetweenSolver::InbetweenSolver(const Skeleton& s, const Keyframes& keys,
   ceres::Problem::Options po;
   po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_ = std::make_unique<ceres::Problem>(po);
-  const double w = opt_.motion_weight;
   // The root translation and every joint on an effector's chain.
-  problem_->AddParameterBlock(params_.data(), 3);
-  if (keys.root_free) {
-    problem_->AddResidualBlock(
-        internal::NewLinearMotionCost(3, prev_.data(), w * opt_.translation_motion_scale), nullptr,
-        params_.data());
-  } else {
-    problem_->SetParameterBlockConstant(params_.data());
-  }
   std::vector<char> on_chain(s.joints.size(), 0);
   for (const Effector& e : keys.effectors)
     for (int ji : s.Chain(e.joint_index)) on_chain[ji] = 1;
-  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
-    if (!on_chain[ji]) continue;
-    const Joint& j = s.joints[ji];
-    double* b = params_.data() + layout_.offset[ji];
-    const double* pb = prev_.data() + layout_.offset[ji];
-    const int bs = ParameterBlockSize(j.type);
-    if (IsQuaternionJoint(j.type)) {
-      manifolds_.push_back(std::make_unique<ceres::EigenQuaternionManifold>());
-      problem_->AddParameterBlock(b, 4, manifolds_.back().get());
-      if (!variable_[ji]) {
-        problem_->SetParameterBlockConstant(b);
-        continue;
-      }
-      problem_->AddResidualBlock(internal::NewQuaternionMotionCost(pb, w), nullptr, b);
-      bool limited = false;
-      for (const auto& l : j.limits) limited = limited || l.upper - l.lower < 2 * M_PI - 1e-9;
-      if (limited)
-        problem_->AddResidualBlock(
-            new internal::EulerLimitCost(j.order, j.limits, hints_.data() + 3 * ji,
-                                         internal::kLimitPenaltyWeight),
-            nullptr, b);
-      if (j.has_swing_twist_limit())
-        problem_->AddResidualBlock(
-            internal::NewSwingTwistLimitCost(BoneAxis(s, static_cast<int>(ji)), j.swing_limit,
-                                             j.twist_limit, internal::kLimitPenaltyWeight),
-            nullptr, b);
-    } else {
-      problem_->AddParameterBlock(b, bs);
-      bounds_.AddBlock(problem_.get(), b, bs, j.limits);
-      problem_->AddResidualBlock(internal::NewLinearMotionCost(bs, pb, w), nullptr, b);
-    }
-  }
+  internal::PoseBlockTerms terms;
+  terms.motion_weight = opt_.motion_weight;
+  terms.translation_motion_scale = opt_.translation_motion_scale;
+  internal::AddPoseBlocks(s, layout_, on_chain, variable_, keys.root_free, terms, params_.data(),
+                          prev_.data(), hints_.data(), problem_.get(), &manifolds_, &bounds_);
   // One residual block per effector: the analytic marker cost with one "corner", the point.
   for (const Effector& e : keys.effectors) {
     std::vector<double*> blocks{params_.data()};

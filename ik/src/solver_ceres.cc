@@ -3,6 +3,7 @@
 // of tags whose observed corners changed are replaced (the others get new observations).
 #include <ceres/rotation.h>
 
+#include <Eigen/SVD>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -20,27 +21,70 @@ namespace internal {
 // ---------------------------------------------------------------------------------------
 // Marker residual, analytic Jacobians.
 
-MarkerCost::MarkerCost(std::vector<ChainLink> chain, std::vector<Eigen::Vector3d> corners)
+MarkerCost::MarkerCost(std::vector<ChainLink> chain, std::vector<Eigen::Vector3d> corners,
+                       bool compress)
     : chain_(std::move(chain)), corners_(std::move(corners)) {
-  set_num_residuals(static_cast<int>(3 * corners_.size()));
+  if (compress && corners_.size() == 4) {
+    Eigen::Matrix4d A;
+    for (int i = 0; i < 4; ++i) A.col(i) << corners_[i], 1.0;
+    const Eigen::JacobiSVD<Eigen::Matrix4d> svd(A, Eigen::ComputeFullV);
+    const Eigen::Vector4d sv = svd.singularValues();
+    // Rank 3 (coplanar corners spanning their plane): compress.
+    compressed_ = sv[2] > 1e-6 * sv[0] && sv[3] <= 1e-12 * sv[0];
+    if (compressed_) null_ = svd.matrixV().col(3);
+  }
+  const size_t rows = compressed_ ? 3 : corners_.size();
+  set_num_residuals(static_cast<int>(3 * rows));
   auto* sizes = mutable_parameter_block_sizes();
   sizes->push_back(3);
   for (const auto& l : chain_) sizes->push_back(ParameterBlockSize(l.type));
-  observed_.assign(corners_.size(), Eigen::Vector3d::Zero());
-  sqrt_weights_.assign(corners_.size(), 1.0);
+  points_ = corners_;
+  points_.resize(rows);
+  homog_.assign(rows, 1.0);
+  observed_.assign(rows, Eigen::Vector3d::Zero());
+  sqrt_weights_.assign(rows, 1.0);
 }
 
 void MarkerCost::SetObservations(const std::vector<Eigen::Vector3d>& x,
                                  const std::vector<double>& w) {
-  for (size_t c = 0; c < corners_.size(); ++c) {
-    observed_[c] = x[c];
-    sqrt_weights_[c] = std::sqrt(w[c]);
+  if (!compressed_) {
+    for (size_t c = 0; c < corners_.size(); ++c) {
+      observed_[c] = x[c];
+      sqrt_weights_[c] = std::sqrt(w[c]);
+    }
+    return;
+  }
+  // The null vector of A·D is D⁻¹·null_; a Householder reflection taking it to ±e₃ has its
+  // complement V in its first three columns.
+  Eigen::Vector4d sw, v;
+  for (int i = 0; i < 4; ++i) {
+    sw[i] = std::sqrt(w[i]);
+    v[i] = null_[i] / sw[i];
+  }
+  v.normalize();
+  Eigen::Vector4d u = v;
+  u[3] += v[3] >= 0 ? 1.0 : -1.0;
+  const Eigen::Matrix4d H =
+      Eigen::Matrix4d::Identity() - (2 / u.squaredNorm()) * (u * u.transpose());
+  Eigen::Vector3d e = Eigen::Vector3d::Zero();
+  for (int i = 0; i < 4; ++i) e += (sw[i] * v[i]) * x[i];
+  shift_ = e.squaredNorm();
+  for (int j = 0; j < 3; ++j) {
+    const Eigen::Vector4d g = sw.cwiseProduct(H.col(j));
+    points_[j].setZero();
+    observed_[j].setZero();
+    for (int i = 0; i < 4; ++i) {
+      points_[j] += g[i] * corners_[i];
+      observed_[j] += g[i] * x[i];
+    }
+    homog_[j] = g.sum();
   }
 }
 
 void MarkerCost::SetRays(const std::vector<Eigen::Vector3d>& origins,
                          const std::vector<Eigen::Vector3d>& directions,
                          const std::vector<double>& w) {
+  if (compressed_) throw Error("ik MarkerCost: rays on a compressed tag");
   ray_projection_.resize(corners_.size());
   for (size_t c = 0; c < corners_.size(); ++c) {
     observed_[c] = origins[c];
@@ -59,6 +103,9 @@ Eigen::Matrix3d Skew(const Eigen::Vector3d& a) {
 
 struct ChainScratch {
   std::vector<Eigen::Matrix3d> local, world_R, pre;  // pre: world_from_parent.R · rest
+  // A saddle's pre·R_a1(θ1) and R_a2(θ2), for its Jacobian columns (once per evaluation, not
+  // per point).
+  std::vector<Eigen::Matrix3d> saddle1, saddle2;
   std::vector<Eigen::Vector3d> world_p;
 };
 }  // namespace
@@ -70,6 +117,8 @@ bool MarkerCost::Evaluate(double const* const* p, double* residuals, double** ja
   sc.world_R.resize(n);
   sc.pre.resize(n);
   sc.world_p.resize(n);
+  sc.saddle1.resize(n);
+  sc.saddle2.resize(n);
   for (size_t k = 0; k < n; ++k) {
     sc.local[k] = LinkRotation<double>(chain_[k], p[k + 1]);
     if (k == 0) {
@@ -81,11 +130,16 @@ bool MarkerCost::Evaluate(double const* const* p, double* residuals, double** ja
       sc.world_p[k] = sc.world_R[k - 1] * chain_[k].offset + sc.world_p[k - 1];
       sc.world_R[k] = sc.world_R[k - 1] * sc.local[k];
     }
+    if (jacobians && chain_[k].type == JointType::kSaddle) {
+      sc.saddle1[k] = sc.pre[k] * AxisRotation<double>(chain_[k].order[0], p[k + 1][0]);
+      sc.saddle2[k] = AxisRotation<double>(chain_[k].order[1], p[k + 1][1]);
+    }
   }
   const int rows = num_residuals();
   const bool rays = !ray_projection_.empty();
-  for (size_t c = 0; c < corners_.size(); ++c) {
-    const Eigen::Vector3d x = sc.world_R[n - 1] * corners_[c] + sc.world_p[n - 1];
+  for (size_t c = 0; c < points_.size(); ++c) {
+    const double b = homog_[c];
+    const Eigen::Vector3d x = sc.world_R[n - 1] * points_[c] + b * sc.world_p[n - 1];
     if (rays) {  // residual sw·P·(x − o): every Jacobian column below is premultiplied by P
       const Eigen::Vector3d e = ray_projection_[c] * (x - observed_[c]);
       for (int a = 0; a < 3; ++a) residuals[3 * c + a] = sqrt_weights_[c] * e[a];
@@ -105,9 +159,9 @@ bool MarkerCost::Evaluate(double const* const* p, double* residuals, double** ja
     if (jacobians[0]) {
       Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> J(jacobians[0], rows,
                                                                               3);
-      J.middleRows<3>(row) = rays ? swP : Eigen::Matrix3d(sw * Eigen::Matrix3d::Identity());
+      J.middleRows<3>(row) = rays ? swP : Eigen::Matrix3d(sw * b * Eigen::Matrix3d::Identity());
     }
-    Eigen::Vector3d y = corners_[c];  // the corner in link k's frame
+    Eigen::Vector3d y = points_[c];  // the point in link k's frame (homogeneous weight b)
     for (size_t kk = n; kk-- > 0;) {
       const ChainLink& l = chain_[kk];
       double* jac = jacobians[kk + 1];
@@ -118,12 +172,9 @@ bool MarkerCost::Evaluate(double const* const* p, double* residuals, double** ja
         if (l.type == JointType::kHinge) {
           J.block<3, 1>(row, 0) = col(sc.world_R[kk] * l.axis.cross(y));
         } else if (l.type == JointType::kSaddle) {
-          const double* a = p[kk + 1];
-          const Eigen::Matrix3d R1 = AxisRotation<double>(l.order[0], a[0]);
-          const Eigen::Matrix3d R2 = AxisRotation<double>(l.order[1], a[1]);
           const Eigen::Vector3d e1 = Eigen::Vector3d::Unit(AxisIndex(l.order[0]));
           const Eigen::Vector3d e2 = Eigen::Vector3d::Unit(AxisIndex(l.order[1]));
-          J.block<3, 1>(row, 0) = col(sc.pre[kk] * R1 * e1.cross(R2 * y));
+          J.block<3, 1>(row, 0) = col(sc.saddle1[kk] * e1.cross(sc.saddle2[kk] * y));
           J.block<3, 1>(row, 1) = col(sc.world_R[kk] * e2.cross(y));
         } else {
           // R(q)·y = y + 2w(v×y) + 2v×(v×y) for q = (v, w), stored x, y, z, w.
@@ -132,13 +183,15 @@ bool MarkerCost::Evaluate(double const* const* p, double* residuals, double** ja
           const double w = q[3];
           const Eigen::Matrix3d Sy = Skew(y);
           Eigen::Matrix<double, 3, 4> D;
-          D.leftCols<3>() = -2 * w * Sy - 2 * Skew(v.cross(y)) - 2 * Skew(v) * Sy;
+          // Skew(v)·Skew(y) = y·vᵀ − (v·y)·I.
+          D.leftCols<3>() = -2 * w * Sy - 2 * Skew(v.cross(y)) - 2 * (y * v.transpose());
+          D.leftCols<3>().diagonal().array() += 2 * v.dot(y);
           D.col(3) = 2 * v.cross(y);
           J.block<3, 4>(row, 0) = rays ? Eigen::Matrix<double, 3, 4>(swP * sc.pre[kk] * D)
                                        : Eigen::Matrix<double, 3, 4>(sw * (sc.pre[kk] * D));
         }
       }
-      if (kk > 0) y = sc.local[kk] * y + l.offset;
+      if (kk > 0) y = sc.local[kk] * y + b * l.offset;
     }
   }
   return true;
@@ -452,13 +505,86 @@ int BoundActiveSet::Solve(ceres::Problem* problem, const ceres::Solver::Options&
 }
 
 // ---------------------------------------------------------------------------------------
+// The pose's parameter blocks.
+
+void AddPoseBlocks(const Skeleton& s, const BlockLayout& layout, const std::vector<char>& joints,
+                   const std::vector<char>& variable, bool variable_translation,
+                   const PoseBlockTerms& terms, double* params, const double* prev,
+                   const double* hints, ceres::Problem* problem,
+                   std::vector<std::unique_ptr<ceres::Manifold>>* manifolds,
+                   BoundActiveSet* bounds) {
+  const double w = terms.motion_weight;
+  problem->AddParameterBlock(params, 3);
+  if (!variable_translation) {
+    problem->SetParameterBlockConstant(params);
+  } else if (w * terms.translation_motion_scale > 0) {
+    problem->AddResidualBlock(
+        NewLinearMotionCost(3, prev, w * terms.translation_motion_scale, terms.motion_scale),
+        nullptr, params);
+  }
+  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
+    if (!joints.empty() && !joints[ji]) continue;
+    const Joint& j = s.joints[ji];
+    double* b = params + layout.offset[ji];
+    const double* pb = prev + layout.offset[ji];
+    const int bs = ParameterBlockSize(j.type);
+    if (IsQuaternionJoint(j.type)) {
+      manifolds->push_back(std::make_unique<ceres::EigenQuaternionManifold>());
+      problem->AddParameterBlock(b, 4, manifolds->back().get());
+    } else {
+      problem->AddParameterBlock(b, bs);
+    }
+    if (!variable[ji]) {
+      problem->SetParameterBlockConstant(b);
+      continue;
+    }
+    if (w > 0)
+      problem->AddResidualBlock(IsQuaternionJoint(j.type)
+                                    ? NewQuaternionMotionCost(pb, w, terms.motion_scale)
+                                    : NewLinearMotionCost(bs, pb, w, terms.motion_scale),
+                                nullptr, b);
+    if (!IsQuaternionJoint(j.type)) {
+      bounds->AddBlock(problem, b, bs, j.limits);
+      continue;
+    }
+    bool limited = false;
+    for (const auto& l : j.limits) limited = limited || l.upper - l.lower < 2 * M_PI - 1e-9;
+    if (limited)
+      problem->AddResidualBlock(
+          new EulerLimitCost(j.order, j.limits, hints + 3 * ji, kLimitPenaltyWeight), nullptr, b);
+    if (j.has_swing_twist_limit())
+      problem->AddResidualBlock(
+          NewSwingTwistLimitCost(BoneAxis(s, static_cast<int>(ji)), j.swing_limit, j.twist_limit,
+                                 kLimitPenaltyWeight),
+          nullptr, b);
+  }
+}
+
+// ---------------------------------------------------------------------------------------
 // The solver.
 
 namespace {
 
+// A loss evaluated at the squared norm plus a shift: a compressed tag's residuals lack
+// MarkerCost::residual_shift() of the corners' sum of squares, so the tag's loss reads
+// rho(|r|² + shift), the value and derivatives of the uncompressed tag's.
+class ShiftedLoss : public ceres::LossFunction {
+ public:
+  explicit ShiftedLoss(ceres::LossFunction* inner) : inner_(inner) {}  // takes ownership
+  void Reset(ceres::LossFunction* inner) { inner_.reset(inner); }
+  void set_shift(double shift) { shift_ = shift; }
+  void Evaluate(double sq_norm, double rho[3]) const override {
+    inner_->Evaluate(sq_norm + shift_, rho);
+  }
+
+ private:
+  std::unique_ptr<ceres::LossFunction> inner_;
+  double shift_ = 0;
+};
+
 class CeresPoseSolver : public PoseSolver {
  public:
-  CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool autodiff);
+  CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool autodiff, bool compress = true);
   CeresPoseSolver(const CeresPoseSolver&) = delete;  // Ceres holds pointers into it
   CeresPoseSolver& operator=(const CeresPoseSolver&) = delete;
   FrameResult Solve(const FrameObservations& obs, const Eigen::VectorXd& initial,
@@ -477,9 +603,9 @@ class CeresPoseSolver : public PoseSolver {
 
   struct TagBlock {
     ceres::ResidualBlockId id = nullptr;
-    MarkerCost* cost = nullptr;                  // analytic (owned by the problem)
-    MarkerResidualFunctor* functor = nullptr;    // autodiff (owned by its cost function)
-    ceres::LossFunctionWrapper* loss = nullptr;  // owned by the problem
+    MarkerCost* cost = nullptr;                // analytic (owned by the problem)
+    MarkerResidualFunctor* functor = nullptr;  // autodiff (owned by its cost function)
+    ShiftedLoss* loss = nullptr;               // owned by the problem
     std::vector<int> corners;
   };
   struct Seen {  // one frame's observations of one marker
@@ -491,6 +617,7 @@ class CeresPoseSolver : public PoseSolver {
   const Skeleton& s_;
   IkOptions opt_;
   bool autodiff_;
+  bool compress_;                           // whole tags' residuals compressed (MarkerCost)
   const internal::BlockLayout layout_;      // per joint, into params_ / prev_
   std::vector<double> params_, prev_;       // [root t (3), each joint's block]
   std::vector<double> hints_;               // 3 per joint: previous Euler DOFs
@@ -509,8 +636,9 @@ class CeresPoseSolver : public PoseSolver {
   ceres::Solver::Options stage_options_;  // the graduated first stages: looser
 };
 
-CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool autodiff)
-    : s_(s), opt_(o), autodiff_(autodiff), layout_(s) {
+CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool autodiff,
+                                 bool compress)
+    : s_(s), opt_(o), autodiff_(autodiff), compress_(compress), layout_(s) {
   std::string err;
   if (!o.IsValid(&err)) throw Error("ik solver: " + err);
   s.Validate("ik solver skeleton '" + s.name + "'");
@@ -527,39 +655,12 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
   po.enable_fast_removal = true;
   po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_ = std::make_unique<ceres::Problem>(po);
-  problem_->AddParameterBlock(params_.data(), 3);
-  const double w = opt_.motion_weight;
-  if (w > 0 && opt_.translation_motion_scale > 0)
-    problem_->AddResidualBlock(
-        NewLinearMotionCost(3, prev_.data(), w * opt_.translation_motion_scale, &motion_on_),
-        nullptr, params_.data());
-  for (size_t ji = 0; ji < s.joints.size(); ++ji) {
-    const Joint& j = s.joints[ji];
-    double* b = params_.data() + layout_.offset[ji];
-    const double* pb = prev_.data() + layout_.offset[ji];
-    const int bs = ParameterBlockSize(j.type);
-    if (IsQuaternionJoint(j.type)) {
-      manifolds_.push_back(std::make_unique<ceres::EigenQuaternionManifold>());
-      problem_->AddParameterBlock(b, 4, manifolds_.back().get());
-      if (w > 0)
-        problem_->AddResidualBlock(NewQuaternionMotionCost(pb, w, &motion_on_), nullptr, b);
-      bool limited = false;
-      for (const auto& l : j.limits) limited = limited || l.upper - l.lower < 2 * M_PI - 1e-9;
-      if (limited)
-        problem_->AddResidualBlock(
-            new EulerLimitCost(j.order, j.limits, hints_.data() + 3 * ji, kLimitPenaltyWeight),
-            nullptr, b);
-      if (j.has_swing_twist_limit())
-        problem_->AddResidualBlock(NewSwingTwistLimitCost(bone_axis_[ji], j.swing_limit,
-                                                          j.twist_limit, kLimitPenaltyWeight),
-                                   nullptr, b);
-    } else {
-      problem_->AddParameterBlock(b, bs);
-      bounds_.AddBlock(problem_.get(), b, bs, j.limits);
-      if (w > 0)
-        problem_->AddResidualBlock(NewLinearMotionCost(bs, pb, w, &motion_on_), nullptr, b);
-    }
-  }
+  PoseBlockTerms terms;
+  terms.motion_weight = opt_.motion_weight;
+  terms.translation_motion_scale = opt_.translation_motion_scale;
+  terms.motion_scale = &motion_on_;
+  AddPoseBlocks(s, layout_, {}, std::vector<char>(s.joints.size(), 1), true, terms, params_.data(),
+                prev_.data(), hints_.data(), problem_.get(), &manifolds_, &bounds_);
   for (const auto& m : s.markers) {
     std::vector<double*> blocks{params_.data()};
     for (int ji : s.Chain(m.segment)) blocks.push_back(params_.data() + layout_.offset[ji]);
@@ -640,7 +741,10 @@ void CeresPoseSolver::UpdateMarkerBlocks(const FrameObservations& obs) {
     TagBlock& t = tags_[m];
     const Seen& v = seen_[m];
     if (t.id && t.corners == v.corners) {
-      if (t.cost) t.cost->SetObservations(v.x, v.w);
+      if (t.cost) {
+        t.cost->SetObservations(v.x, v.w);
+        t.loss->set_shift(t.cost->residual_shift());
+      }
       if (t.functor) {
         t.functor->observed = v.x;
         for (size_t c = 0; c < v.w.size(); ++c) t.functor->sqrt_weights[c] = std::sqrt(v.w[c]);
@@ -658,14 +762,17 @@ void CeresPoseSolver::UpdateMarkerBlocks(const FrameObservations& obs) {
     if (autodiff_) {
       cost = NewAutoDiffMarkerCost(marker_chain_[m], corners, v.x, v.w, &t.functor);
     } else {
-      t.cost = new MarkerCost(marker_chain_[m], corners);
+      // A whole tag's 12 residuals compressed to 9 (MarkerCost): the same iterates for
+      // 0.82× (horse) and 0.79× (human) the CPU of ik_bench's whole takes
+      // (BM_CeresSequenceUncompressed).
+      t.cost = new MarkerCost(marker_chain_[m], corners, compress_);
       t.cost->SetObservations(v.x, v.w);
       cost = t.cost;
     }
     // A whole tag displaced by d costs like one corner displaced by d (solver.h).
-    t.loss = new ceres::LossFunctionWrapper(
-        new ceres::CauchyLoss(opt_.robust_scale_m * std::sqrt(static_cast<double>(corners.size()))),
-        ceres::TAKE_OWNERSHIP);
+    t.loss = new ShiftedLoss(new ceres::CauchyLoss(opt_.robust_scale_m *
+                                                   std::sqrt(static_cast<double>(corners.size()))));
+    if (t.cost) t.loss->set_shift(t.cost->residual_shift());
     t.id = problem_->AddResidualBlock(cost, t.loss, marker_blocks_[m]);
     t.corners = v.corners;
   }
@@ -691,9 +798,8 @@ void CeresPoseSolver::UpdateRayBlocks(const FrameObservations& obs) {
     t.cost = new MarkerCost(marker_chain_[m], corners);
     t.cost->SetRays(origins, directions, w);
     t.corners.assign(rays.size(), 0);
-    t.loss = new ceres::LossFunctionWrapper(
-        new ceres::CauchyLoss(opt_.robust_scale_m * std::sqrt(static_cast<double>(rays.size()))),
-        ceres::TAKE_OWNERSHIP);
+    t.loss = new ShiftedLoss(
+        new ceres::CauchyLoss(opt_.robust_scale_m * std::sqrt(static_cast<double>(rays.size()))));
     t.id = problem_->AddResidualBlock(t.cost, t.loss, marker_blocks_[m]);
     t.cost = nullptr;  // not reused across frames
     ray_tags_.push_back(t);
@@ -705,8 +811,7 @@ void CeresPoseSolver::SetLossScale(double scale_m) {
     for (TagBlock& t : *v)
       if (t.loss)
         t.loss->Reset(
-            new ceres::CauchyLoss(scale_m * std::sqrt(static_cast<double>(t.corners.size()))),
-            ceres::TAKE_OWNERSHIP);
+            new ceres::CauchyLoss(scale_m * std::sqrt(static_cast<double>(t.corners.size()))));
 }
 
 FrameResult CeresPoseSolver::Solve(const FrameObservations& obs, const Eigen::VectorXd& initial,
@@ -782,6 +887,11 @@ FrameResult CeresPoseSolver::Solve(const FrameObservations& obs, const Eigen::Ve
 std::unique_ptr<PoseSolver> MakeCeresSolverWithAutoDiff(const Skeleton& s,
                                                         const IkOptions& options) {
   return std::make_unique<CeresPoseSolver>(s, options, true);
+}
+
+std::unique_ptr<PoseSolver> MakeCeresSolverUncompressed(const Skeleton& s,
+                                                        const IkOptions& options) {
+  return std::make_unique<CeresPoseSolver>(s, options, false, false);
 }
 
 }  // namespace internal

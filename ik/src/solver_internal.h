@@ -139,25 +139,46 @@ Mat3<T> LinkRotation(const ChainLink& l, const T* p) {
 // over the parameter blocks of the chain root→segment only:
 //   [root translation (3), root rotation (4), then each later joint's block].
 // Jacobians are analytic (checked with ceres::GradientChecker in the tests).
+//
+// Compressed (`compress`, for 4 corners spanning a plane: a whole tag): the 12 residuals
+// are linear in world_from_segment [R | t] as E·D, E = [R | t]·A − X (A the corners in
+// homogeneous coordinates, 4×4 of rank 3, X the observations, D = diag(sqrt(weight))). With
+// v the unit null vector of A·D and V (4×3) an orthonormal basis of its complement,
+// |E·D|² = |E·D·V|² + |X·D·v|²: the 9 residuals E·D·V (three virtual points R·a + b·t − y)
+// carry every pose-dependent part, and residual_shift() = |X·D·v|² is a constant of the
+// frame's observations. So the sum of squares, its gradient and its Gauss-Newton matrix
+// are those of the 12 rows, with a quarter fewer rows for Ceres to handle; a robust loss
+// must be evaluated at (squared norm + residual_shift()) to stay the same.
 class MarkerCost : public ceres::CostFunction {
  public:
-  MarkerCost(std::vector<ChainLink> chain, std::vector<Eigen::Vector3d> corners_in_segment);
+  MarkerCost(std::vector<ChainLink> chain, std::vector<Eigen::Vector3d> corners_in_segment,
+             bool compress = false);
   // Observations for the corners given at construction, same order.
   void SetObservations(const std::vector<Eigen::Vector3d>& x_in_world,
                        const std::vector<double>& weights);
   // Rays instead (RayObservation, solver.h): residual (I − d·dᵀ)(x − origin), the corner's
-  // offset from the ray (3 rows of rank 2), for unit directions d.
+  // offset from the ray (3 rows of rank 2), for unit directions d. Not when compressed.
   void SetRays(const std::vector<Eigen::Vector3d>& origins,
                const std::vector<Eigen::Vector3d>& directions, const std::vector<double>& weights);
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override;
+  bool compressed() const { return compressed_; }
+  // What the residuals' sum of squares lacks of the corners' (0 uncompressed), m².
+  double residual_shift() const { return shift_; }
 
  private:
   std::vector<ChainLink> chain_;
-  std::vector<Eigen::Vector3d> corners_;
+  std::vector<Eigen::Vector3d> corners_;  // as given, in the segment frame
+  // The points evaluated, R·points_ + homog_·t: the corners (homog_ 1), or compressed the
+  // three virtual points.
+  std::vector<Eigen::Vector3d> points_;
+  std::vector<double> homog_;
   std::vector<Eigen::Vector3d> observed_;
   std::vector<double> sqrt_weights_;
   std::vector<Eigen::Matrix3d> ray_projection_;  // per corner I − d·dᵀ; empty: points
+  bool compressed_ = false;
+  Eigen::Vector4d null_ = Eigen::Vector4d::Zero();  // A·null_ = 0, unit (compressed)
+  double shift_ = 0;
 };
 
 // world_from_segment (R, t) of a chain's last link from its parameter blocks [root
@@ -360,8 +381,33 @@ class BoundActiveSet {
   BoundHit bound_hit_{this};
 };
 
+// The minimal-motion terms of AddPoseBlocks.
+struct PoseBlockTerms {
+  double motion_weight = 0;              // per radian; 0: no motion terms
+  double translation_motion_scale = 1;   // the root translation's weight, per metre, as a factor
+  const double* motion_scale = nullptr;  // when not null, read at every evaluation (0: off)
+};
+// The pose's parameter blocks in a Ceres problem (CeresPoseSolver, InbetweenSolver), at
+// `params` in `layout`: the root translation (3), then for each joint with joints[ji] (every
+// joint when `joints` is empty) its block. A quaternion joint goes on an
+// EigenQuaternionManifold (appended to `manifolds`; the problem must not own manifolds) with
+// its soft Euler limits (EulerLimitCost, reading `hints`, 3 per joint) and swing-twist limits;
+// hinge and saddle angles are bounded through `bounds`. Each gets the minimal-motion term
+// towards `prev` when its weight is > 0. A block whose entry in `variable` (index -1 for the
+// translation: variable_translation) is 0 is constant, with no terms.
+void AddPoseBlocks(const Skeleton& s, const BlockLayout& layout, const std::vector<char>& joints,
+                   const std::vector<char>& variable, bool variable_translation,
+                   const PoseBlockTerms& terms, double* params, const double* prev,
+                   const double* hints, ceres::Problem* problem,
+                   std::vector<std::unique_ptr<ceres::Manifold>>* manifolds,
+                   BoundActiveSet* bounds);
+
 // The Ceres solver with the automatic-differentiation marker cost (for the benchmark).
 std::unique_ptr<PoseSolver> MakeCeresSolverWithAutoDiff(const Skeleton& s,
+                                                        const IkOptions& options);
+// The Ceres solver with every tag's 12 residuals uncompressed (MarkerCost; for the benchmark
+// and the tests: the same iterates, more rows).
+std::unique_ptr<PoseSolver> MakeCeresSolverUncompressed(const Skeleton& s,
                                                         const IkOptions& options);
 
 }  // namespace muybridge::ik::internal

@@ -444,6 +444,70 @@ TEST(CostFunctions, MarkerCostPassesTheGradientChecker) {
   }
 }
 
+TEST(CostFunctions, CompressedMarkerCostKeepsTheCornersSumOfSquaresAndGradient) {
+  const Skeleton s = MakeMixedChain();
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<Eigen::Vector3d> corners;
+  for (int k = 0; k < 4; ++k) corners.push_back(s.markers[0].CornerInSegment(k));
+  const std::vector<double> weights = {1.0, 0.5, 2.0, 0.3};
+  std::vector<Eigen::Vector3d> observed(4);
+  for (auto& x : observed) x = Eigen::Vector3d(u(rng), u(rng), u(rng));
+  internal::MarkerCost full(internal::MakeChain(s, 3), corners);
+  internal::MarkerCost packed(internal::MakeChain(s, 3), corners, /*compress=*/true);
+  full.SetObservations(observed, weights);
+  packed.SetObservations(observed, weights);
+  ASSERT_TRUE(packed.compressed());
+  EXPECT_EQ(packed.num_residuals(), 9);
+  EXPECT_GT(packed.residual_shift(), 0);  // random observations are no rigid square
+  // Three corners (or rays) are not compressed.
+  internal::MarkerCost three(internal::MakeChain(s, 3), {corners[0], corners[1], corners[2]}, true);
+  EXPECT_FALSE(three.compressed());
+  EXPECT_EQ(three.num_residuals(), 9);
+
+  ceres::EigenQuaternionManifold quat;
+  const std::vector<const ceres::Manifold*> manifolds = {nullptr, &quat, &quat, nullptr, nullptr};
+  ceres::NumericDiffOptions nd;
+  ceres::GradientChecker checker(&packed, &manifolds, nd);
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  // The whole Jacobian (ambient columns of all 5 blocks, 3+4+4+2+1) of a cost at params.
+  auto evaluate = [](const internal::MarkerCost& cost, const double* const* params,
+                     Eigen::VectorXd* r) {
+    const int rows = cost.num_residuals();
+    r->resize(rows);
+    std::vector<RowMajor> J(5);
+    double* jac[5];
+    for (int b = 0; b < 5; ++b) {
+      J[b].resize(rows, cost.parameter_block_sizes()[b]);
+      jac[b] = J[b].data();
+    }
+    cost.Evaluate(params, r->data(), jac);
+    Eigen::MatrixXd all(rows, 14);
+    for (int b = 0, c = 0; b < 5; c += static_cast<int>(J[b].cols()), ++b)
+      all.middleCols(c, J[b].cols()) = J[b];
+    return all;
+  };
+  for (int t = 0; t < 10; ++t) {
+    double tr[3] = {u(rng), u(rng), u(rng)};
+    const Eigen::Quaterniond q0 = Eigen::Quaterniond::UnitRandom(),
+                             q1 = Eigen::Quaterniond::UnitRandom();
+    double sad[2] = {u(rng), u(rng)}, hin[1] = {2 * u(rng)};
+    const double* params[5] = {tr, q0.coeffs().data(), q1.coeffs().data(), sad, hin};
+    ceres::GradientChecker::ProbeResults results;
+    EXPECT_LT(GradientCheckError(checker, params, &results), 1e-7) << results.error_log;
+    // Same sum of squares (with the shift), gradient and Gauss-Newton matrix as the 12 rows
+    // (relative 1e-10: rounding only).
+    Eigen::VectorXd rf, rp;
+    const Eigen::MatrixXd Jf = evaluate(full, params, &rf), Jp = evaluate(packed, params, &rp);
+    EXPECT_NEAR(rp.squaredNorm() + packed.residual_shift(), rf.squaredNorm(),
+                1e-10 * rf.squaredNorm());
+    EXPECT_LT((Jp.transpose() * rp - Jf.transpose() * rf).norm(),
+              1e-10 * (Jf.transpose() * rf).norm());
+    EXPECT_LT((Jp.transpose() * Jp - Jf.transpose() * Jf).norm(),
+              1e-10 * (Jf.transpose() * Jf).norm());
+  }
+}
+
 TEST(CostFunctions, RayMarkerCostPassesTheGradientChecker) {
   const Skeleton s = MakeMixedChain();
   std::mt19937 rng(8);
@@ -728,6 +792,40 @@ TEST(CeresIk, ReusedProblemMatchesFreshSolversWhenTagsComeAndGo) {
     ASSERT_FALSE(a.flagged) << a.flag_reason;
     EXPECT_LT((a.pose - b.pose).cwiseAbs().maxCoeff(), 1e-7) << "frame " << f;
     EXPECT_LT((a.pose - c.pose).cwiseAbs().maxCoeff(), 1e-7) << "frame " << f;
+    EXPECT_LT(MaxAngleError(a.pose, truth[f]), Deg(2));
+    last = a.pose;
+  }
+}
+
+TEST(CeresIk, CompressedTagsGiveTheUncompressedPoses) {
+  // Weighted corners, tags with 2-4 corners and one grossly wrong tag (the Cauchy loss far
+  // in its tail): the compressed residuals (and the shifted loss) must give the same poses
+  // and costs as the 12 rows per tag.
+  const Skeleton s = MakeLeg();
+  std::mt19937 rng(31);
+  std::bernoulli_distribution keep(0.9);
+  std::uniform_real_distribution<double> noise(-0.002, 0.002), weight(0.2, 1.0);
+  const auto truth = ThroughRest(s, 12, {0.3, -0.4, 0.2});
+  auto packed = MakeCeresSolver(s, IkOptions{});
+  auto full = internal::MakeCeresSolverUncompressed(s, IkOptions{});
+  Eigen::VectorXd last = Eigen::VectorXd::Zero(s.num_dofs());
+  for (int f = 0; f < 12; ++f) {
+    FrameObservations obs = Synthesize(s, truth[f], f);
+    std::vector<MarkerObservation> kept;
+    for (auto o : obs.markers) {
+      if (!keep(rng) && o.marker >= 3) continue;
+      o.x_in_world += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+      if (o.marker == 5) o.x_in_world += Eigen::Vector3d(0.15, -0.1, 0.05);  // wrong tag
+      o.weight = weight(rng);
+      kept.push_back(o);
+    }
+    obs.markers = kept;
+    const FrameResult a = packed->Solve(obs, last, last);
+    const FrameResult b = full->Solve(obs, last, last);
+    ASSERT_FALSE(a.flagged) << a.flag_reason;
+    EXPECT_EQ(a.iterations, b.iterations) << "frame " << f;
+    EXPECT_NEAR(a.cost, b.cost, 1e-9 * b.cost) << "frame " << f;
+    EXPECT_LT((a.pose - b.pose).cwiseAbs().maxCoeff(), 1e-8) << "frame " << f;
     EXPECT_LT(MaxAngleError(a.pose, truth[f]), Deg(2));
     last = a.pose;
   }
