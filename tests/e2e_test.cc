@@ -153,15 +153,24 @@ TEST_F(EndToEnd, StagesRunOneByOneAndGradientDescentBaseline) {
   fs::remove_all(dir, ec);
   ASSERT_EQ(Muybridge("track '" + Take().string() + "' --out '" + dir.string() + "'").code, 0);
   ASSERT_EQ(Muybridge("triangulate '" + dir.string() + "'").code, 0);
-  const CommandResult gd = Muybridge("solve '" + dir.string() +
-                                     "' --solver gradient-descent --fit markers --smooth off");
-  ASSERT_EQ(gd.code, 0) << gd.err;
-  ASSERT_EQ(Muybridge("report '" + dir.string() + "'").code, 0);
+  // Ceres on a copy of the same triangulated markers, with the same fit and the same
+  // (template) subject as the baseline: `process` itself calibrates the subject and fits hybrid.
+  const fs::path dir_ceres = kRoot / "stages-ceres";
+  fs::remove_all(dir_ceres, ec);
+  fs::copy(dir, dir_ceres, fs::copy_options::recursive);
+  for (const fs::path& d : {dir, dir_ceres}) {
+    const std::string solver = d == dir ? "gradient-descent" : "ceres";
+    const CommandResult solve = Muybridge("solve '" + d.string() + "' --solver " + solver +
+                                          " --fit markers --smooth off --subject template");
+    ASSERT_EQ(solve.code, 0) << solve.err;
+    ASSERT_EQ(Muybridge("report '" + d.string() + "'").code, 0);
+  }
   const json rg = ReadJson(dir / "report.json");
-  const json rc = ReadJson(Results() / "report.json");
+  const json rc = ReadJson(dir_ceres / "report.json");
   EXPECT_EQ(rg["ik"]["solver"], "gradient-descent");
+  EXPECT_EQ(rc["ik"]["solver"], "ceres");
   // Ceres is at least as accurate as the notes' baseline and faster per frame.
-  // (Within 2%: with temporal tracking's inputs this round measured ceres 0.0459° against
+  // (Within 2%: with temporal tracking's inputs an earlier round measured ceres 0.0459° against
   // gradient descent 0.0455°.)
   EXPECT_LE(rc["ik"]["joint_angle_rmse_deg"].get<double>(),
             1.02 * rg["ik"]["joint_angle_rmse_deg"].get<double>() + 1e-9);

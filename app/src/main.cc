@@ -241,6 +241,12 @@ int main(int argc, char** argv) {
   proc->add_option("--map", proc_opt.map,
                    "joint map for --target (default: a shipped map that fits)")
       ->needs(proc_target);
+  proc->add_option("--subject", proc_opt.subject,
+                   "calibrate (estimate the subject's segment lengths and marker placements "
+                   "from the take, then solve; default) | template (solve with the take's "
+                   "subject.json; calibrate only if it fits under 90 % of the frames)")
+      ->check(CLI::IsMember({"calibrate", "template"}))
+      ->capture_default_str();
 
   // inbetween
   std::string inb_subject, inb_keys, inb_out;

@@ -69,9 +69,8 @@ struct SolveStageOptions {
   std::string fit = "hybrid";
   // calibrate: estimate the subject's segment lengths and marker placements from the take
   // (ik/subject_calibration.h), write it to DIR/subject.json, then solve with it fixed;
-  // template: solve with DIR/inputs/subject.json as it is. The default is template for now:
-  // calibration recovers the leg's lengths (a template 10 % off: 2.86 -> 0.83 deg) but on
-  // the horse it still leaves 1.74 deg (issue 5 notes).
+  // template: solve with DIR/inputs/subject.json as it is (the default of `solve`; `process`
+  // calibrates by default, ProcessOptions::subject).
   std::string subject = "template";
   // on: the per-frame solve, then the sliding-window smoothing (ik/smoothing.h). Off by
   // default: on the horse take the per-frame solve was the more accurate (smoothing.h).
@@ -99,6 +98,12 @@ struct ProcessOptions {
   // When not empty, each take's motion is retargeted onto this character (`retarget`).
   std::filesystem::path target;
   std::filesystem::path map;
+  // calibrate (the default): solve --subject calibrate, the subject's lengths and marker
+  // placements estimated from the take; template: solve with the take's subject.json, and
+  // calibrate only when it fits fewer than 90 % of the frames. Where the template is exact
+  // calibration costs 0.01-0.08° (demo 0.135 -> 0.149°, standard take 0.155 -> 0.177°,
+  // human-walk ring 0.188 -> 0.270°); a subject 10 % off is unsolvable without it.
+  std::string subject = "calibrate";
 };
 // Every stage for each take; DIR/summary.csv and DIR/summary.html. Returns the number of
 // takes that failed. `inputs` are take folders or folders holding take folders.

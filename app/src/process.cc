@@ -116,11 +116,24 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
         RunTriangulate(dir);
         stage = "solve";
         say(tag + ": solve");
-        RunSolve(dir, SolveStageOptions{});
-        {
-          // A subject that the template fits in under 90 % of the frames differs from it (a
-          // real subject is not the template): estimate its lengths and marker placements
-          // from the take and solve again with them (solve --subject calibrate).
+        if (options.subject == "calibrate") {
+          // A real subject is not the template: its lengths and marker placements are
+          // estimated from the take first (solve --subject calibrate). Where the template
+          // is exact this costs 0.01-0.08° (ProcessOptions::subject); a take the
+          // calibration cannot use (too few tags in any frame) is solved with the template.
+          say(tag + ": solve: calibrating the subject");
+          SolveStageOptions calibrated;
+          calibrated.subject = "calibrate";
+          try {
+            RunSolve(dir, calibrated);
+          } catch (const Error& e) {
+            say(tag + ": solve: " + e.what() + "; solving with the template");
+            RunSolve(dir, SolveStageOptions{});
+          }
+        } else {
+          RunSolve(dir, SolveStageOptions{});
+          // A subject that the template fits in under 90 % of the frames differs from it:
+          // estimate its lengths and marker placements and solve again with them.
           const json rec = ReadStageRecord(dir, "solve");
           const int frames = rec.value("frames", 0), solved = rec.value("solved", 0);
           if (frames > 0 && solved < 0.9 * frames) {

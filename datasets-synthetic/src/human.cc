@@ -231,8 +231,16 @@ ik::Skeleton HumanSkeleton(const std::string& name) {
   for (double side : {1.0, -1.0}) {
     const std::string sfx = side > 0 ? "_l" : "_r";
     const int clav = static_cast<int>(s.joints.size());
-    s.joints.push_back(Saddle("clavicle" + sfx, 2, V(side * 0.03, 0.19, 0), V(side * 0.09, 0.0, 0),
-                              V(0.16, 0.10, 0.12), "zy", Mirror(side, -15, 30), LimitDeg(-25, 25)));
+    // The clavicle's pad stands 2.5 cm proud of the chest's front and back (the chest is
+    // 20 cm deep, the pad 25 cm) and starts 10 cm out from the midline, clear of the chest's
+    // front tag and of the neck's side tags; its 8 cm front and back tags are seen by the
+    // ring. Inside the chest box (as it was) no camera saw a clavicle tag, the clavicle's
+    // angles traded against the chest's scale in subject calibration, and a subject 10 %
+    // off the template came out with the clavicle 7.5° elevated and the shoulder 8°
+    // abducted. 2.5 cm keeps the pad proud of a chest 10 % larger on a pad 10 % smaller.
+    s.joints.push_back(Saddle("clavicle" + sfx, 2, V(side * 0.03, 0.19, 0),
+                              V(side * 0.12, -0.015, 0), V(0.10, 0.10, 0.25), "zy",
+                              Mirror(side, -15, 30), LimitDeg(-25, 25)));
     s.joints.push_back(Socket("shoulder" + sfx, clav, V(side * 0.18, 0, 0), V(0, -0.15, 0),
                               V(0.10, 0.30, 0.10), Mirror(side, -20, 160), LimitDeg(-170, 60),
                               LimitDeg(-90, 90)));
@@ -242,9 +250,9 @@ ik::Skeleton HumanSkeleton(const std::string& name) {
                              V(0.09, 0.23, 0.09), -X, LimitDeg(0, 150)));
     s.joints.push_back(Saddle("wrist" + sfx, clav + 2, V(0, -0.255, 0), V(0, -0.085, 0),
                               V(0.04, 0.17, 0.10), "xz", LimitDeg(-70, 70), Mirror(side, -25, 35)));
-    AddTag(&s, clav, 0.09, V(side * 0.09, 0.05, 0), Y, Z);
-    AddTag(&s, clav, 0.08, V(side * 0.09, 0, 0.06), Z, Y);
-    AddTag(&s, clav, 0.08, V(side * 0.09, 0, -0.06), -Z, Y);
+    AddTag(&s, clav, 0.08, V(side * 0.12, 0.035, 0), Y, Z);
+    AddTag(&s, clav, 0.08, V(side * 0.12, -0.015, 0.125), Z, Y);
+    AddTag(&s, clav, 0.08, V(side * 0.12, -0.015, -0.125), -Z, Y);
     for (int k = 0; k < 2; ++k) {  // upper arm 8 cm, forearm 7.5 cm tags on four faces
       const int seg = clav + 1 + k;
       const double size = k == 0 ? 0.08 : 0.075, hw = k == 0 ? 0.05 : 0.045;

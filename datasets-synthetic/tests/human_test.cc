@@ -239,17 +239,15 @@ std::map<std::string, double> TwoCameraFractions(const Scene& scene, double dura
   return out;
 }
 
-// The clavicles are left out: their boxes lie within the chest's (a shoulder pad under the
-// suit), their tags are seldom seen, and their DOFs are observed through the arms' tags.
+// The clavicles included: their pads stand proud of the chest's front and back (inside the
+// chest box, as they were, no camera saw their tags, and subject calibration traded their
+// angles against the chest's length: 8° at the clavicle and shoulder).
 void ExpectEverySegmentSeen(const Scene& scene, double duration, double least,
                             const std::string& what) {
   const auto fractions = TwoCameraFractions(scene, duration, 8);
   std::string table;
   for (const auto& [name, f] : fractions) table += " " + name + " " + std::to_string(f);
-  for (const auto& [name, f] : fractions) {
-    if (name.rfind("clavicle", 0) == 0) continue;
-    EXPECT_GE(f, least) << what << " " << name << table;
-  }
+  for (const auto& [name, f] : fractions) EXPECT_GE(f, least) << what << " " << name << table;
   std::cout << what << ":" << table << "\n";
 }
 
@@ -262,6 +260,16 @@ TEST(HumanLayoutTest, RingSeesEverySegmentWithTwoCameras) {
     ExpectEverySegmentSeen(scene, scene.period_s, 0.8,
                            gait == HumanGait::kWalk ? "human-walk" : "human-run");
   }
+}
+
+// The clavicle pads stay proud of the chest for a subject 10 % off the template (the chest
+// larger, the pads smaller), as `synth --subject-error 10` renders it (seed 0).
+TEST(HumanLayoutTest, RingSeesTheClaviclesOfASubjectTenPercentOff) {
+  Scene scene = MakeHumanScene(HumanGait::kWalk, /*travel=*/false);
+  scene.subject = PerturbSubject(scene.subject, 10, 0);
+  const auto fractions = TwoCameraFractions(scene, scene.period_s, 8);
+  for (const char* name : {"clavicle_l", "clavicle_r", "neck"})
+    EXPECT_GE(fractions.at(name), 0.8) << name;
 }
 
 // ---- --subject-error -----------------------------------------------------------------
