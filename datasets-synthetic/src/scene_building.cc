@@ -6,9 +6,11 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <memory>
 
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
+#include "muybridge/ik/solver.h"
 #include "random.h"
 
 namespace muybridge::synth {
@@ -135,6 +137,71 @@ ik::Skeleton PerturbSubject(const ik::Skeleton& s, double pct, unsigned seed) {
   }
   out.Validate("subject error (" + s.name + ")");
   return out;
+}
+
+namespace {
+
+// The lowest world height of a segment's box under `world_from_link`.
+double LowestBoxCorner(const ik::Box& b, const ik::Frame<double>& world_from_link) {
+  double lowest = std::numeric_limits<double>::infinity();
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d u(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
+    lowest = std::min(lowest,
+                      (world_from_link * Eigen::Vector3d(b.center + b.size.cwiseProduct(u))).y());
+  }
+  return lowest;
+}
+
+}  // namespace
+
+std::function<Eigen::VectorXd(double)> AdaptMotionToSubject(
+    const ik::Skeleton& template_subject, const ik::Skeleton& subject,
+    const std::vector<std::string>& feet, std::function<Eigen::VectorXd(double)> pose_at) {
+  // The segments held: the root, then the feet. Each carries one virtual square marker whose
+  // four corners are the targets (a square fixes a segment's position and orientation).
+  std::vector<int> held = {0};
+  for (const std::string& name : feet) {
+    const int j = subject.Find(name);
+    if (j < 0 || subject.joints[j].body.empty() || template_subject.Find(name) != j)
+      throw Error("scene '" + subject.name + "': foot '" + name + "' is not a segment with a body");
+    held.push_back(j);
+  }
+  auto posed = std::make_shared<ik::Skeleton>(subject);
+  posed->markers.clear();
+  for (int j : held) {
+    ik::Marker m;
+    m.tag_id = static_cast<int>(posed->markers.size());
+    m.segment = j;
+    const ik::Box& b = subject.joints[j].body;
+    m.position = b.empty() ? Eigen::Vector3d::Zero() : b.center;
+    m.size = b.empty() ? 0.1 : std::max(0.02, b.size.minCoeff());
+    posed->markers.push_back(m);
+  }
+  auto templ = std::make_shared<ik::Skeleton>(template_subject);
+  return [templ, posed, held, pose_at](double t) {
+    const Eigen::VectorXd pose = pose_at(t);
+    const auto world = ik::ComputeWorldFrames(*templ, pose);
+    ik::FrameObservations obs;
+    for (size_t k = 0; k < held.size(); ++k) {
+      const int j = held[k];
+      ik::Frame<double> target = world[j];  // the template segment's world frame
+      if (k > 0) {
+        // The same orientation, with the subject's sole at the template's sole height.
+        target.p.y() += LowestBoxCorner(templ->joints[j].body, world[j]) -
+                        LowestBoxCorner(posed->joints[j].body, world[j]);
+      }
+      for (int c = 0; c < 4; ++c) {
+        ik::MarkerObservation o;
+        o.marker = static_cast<int>(k);
+        o.corner = c;
+        o.x_in_world = target * posed->markers[k].CornerInSegment(c);
+        obs.markers.push_back(o);
+      }
+    }
+    ik::IkOptions options;
+    options.flag_rms_m = 1.0;  // a foot out of reach is fitted as near as it gets
+    return ik::MakeCeresSolver(*posed, options)->Solve(obs, pose, pose).pose;
+  };
 }
 
 }  // namespace muybridge::synth

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -49,7 +50,20 @@ void BodyExtent(const ik::Skeleton& s, const std::vector<Eigen::VectorXd>& poses
 //    Orientations, tag ids and sizes, joint axes, rest rotations and limits are unchanged.
 // pct = 0 returns `s` unchanged. Throws Error unless 0 <= pct < 100.
 // The motion is not adapted: posed with the template's DOFs, a perturbed subject's feet
-// sit up to pct % of the leg length above or below the ground.
+// sit up to pct % of the leg length above or below the ground (AdaptMotionToSubject).
 ik::Skeleton PerturbSubject(const ik::Skeleton& s, double pct, unsigned seed);
+
+// The poses of `pose_at` (the template's motion) re-posed for `subject` (PerturbSubject of
+// `template_subject`) so that its feet stand where the template's do: at every time the
+// root segment keeps the template's world frame, and each foot of `feet` the template's
+// world orientation and position with its sole (the lowest corner of its box) at the
+// template's sole height, as far as the subject's legs reach within their limits; the other
+// DOFs move as little as possible from the template's (Ceres IK with the minimal-motion
+// term, started from the template's pose: deterministic, and safe to call from several
+// threads). A longer-legged subject then bends its legs instead of sinking its feet into
+// the ground.
+std::function<Eigen::VectorXd(double)> AdaptMotionToSubject(
+    const ik::Skeleton& template_subject, const ik::Skeleton& subject,
+    const std::vector<std::string>& feet, std::function<Eigen::VectorXd(double)> pose_at);
 
 }  // namespace muybridge::synth

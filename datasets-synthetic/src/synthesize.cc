@@ -293,8 +293,11 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
     // The template handed to the pipeline (TAKE/subject.json) and the true subject, which
     // is rendered and described by truth/.
     const ik::Skeleton template_subject = scene.subject;
-    if (options.subject_error_pct > 0)
+    if (options.subject_error_pct > 0) {
       scene.subject = PerturbSubject(template_subject, options.subject_error_pct, options.seed);
+      scene.pose_at =
+          AdaptMotionToSubject(template_subject, scene.subject, scene.feet, scene.pose_at);
+    }
     const ik::Skeleton& subject = scene.subject;
     const Rig rig = MakeRig(options.rig, options.cameras, options.width, options.height, scene,
                             options.seed, options.frames / options.fps, options.preset);

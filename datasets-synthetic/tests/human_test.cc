@@ -332,6 +332,48 @@ TEST(PerturbSubjectTest, TenPercentStaysWithinTenPercentAndValid) {
   EXPECT_NE(PerturbSubject(s, 10, 4).joints[5].offset, p.joints[5].offset);
 }
 
+// The lowest world height of joint j's box in `pose`.
+double Sole(const ik::Skeleton& s, const Eigen::VectorXd& pose, int j) {
+  const auto world = ik::ComputeWorldFrames(s, pose);
+  const ik::Box& b = s.joints[j].body;
+  double lowest = 1e9;
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d u(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
+    lowest = std::min(lowest, (world[j] * Eigen::Vector3d(b.center + b.size.cwiseProduct(u))).y());
+  }
+  return lowest;
+}
+
+// A subject 10 % off the template, posed by AdaptMotionToSubject, keeps each planted foot's
+// sole within 2 mm of the template's and its root where the template's is, over a stride;
+// posed with the template's DOFs (the rendering before it) its soles were 2-6 cm off.
+TEST(PerturbSubjectTest, AdaptedMotionKeepsTheFeetOnTheGround) {
+  for (const char* name : {"horse-gallop", "human-walk"}) {
+    const Scene scene = MakeScene(name);
+    const ik::Skeleton p = PerturbSubject(scene.subject, 10, 0);
+    const auto adapted = AdaptMotionToSubject(scene.subject, p, scene.feet, scene.pose_at);
+    double worst_adapted = 0, worst_unadapted = 0;
+    for (int i = 0; i < 12; ++i) {
+      const double t = scene.period_s * i / 12;
+      const Eigen::VectorXd a = scene.pose_at(t), b = adapted(t);
+      EXPECT_LT((a.head<3>() - b.head<3>()).norm(), 1e-3) << name << " t " << t;
+      for (const std::string& foot : scene.feet) {
+        const int j = p.Find(foot);
+        const double truth = Sole(scene.subject, a, j);
+        if (truth > scene.contact_height_m) continue;  // stance only: swing feet may not reach
+        worst_adapted = std::max(worst_adapted, std::abs(Sole(p, b, j) - truth));
+        worst_unadapted = std::max(worst_unadapted, std::abs(Sole(p, a, j) - truth));
+      }
+    }
+    std::cout << name << ": worst planted sole " << worst_adapted * 1000 << " mm adapted, "
+              << worst_unadapted * 1000 << " mm unadapted\n";
+    EXPECT_LT(worst_adapted, 0.002) << name;
+    EXPECT_GT(worst_unadapted, 0.02) << name;  // the test would see the sinking
+    // Deterministic: the same time gives the same pose.
+    EXPECT_EQ(adapted(0.1), adapted(0.1)) << name;
+  }
+}
+
 // ---- --bvh ---------------------------------------------------------------------------
 
 fs::path BvhClip() {

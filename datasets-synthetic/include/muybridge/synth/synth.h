@@ -58,7 +58,9 @@ struct SynthOptions {
   int offsets = 0;
   // The true subject (rendered, and written to truth/: subject.json, motion.csv, joints3d,
   // markers3d, tracks2d) differs from the template TAKE/subject.json by up to this many per
-  // cent in segment lengths and marker placements (PerturbSubject, seeded by `seed`). 0: same.
+  // cent in segment lengths and marker placements (PerturbSubject, seeded by `seed`), its
+  // motion re-posed so that its feet stand where the template's do (AdaptMotionToSubject).
+  // 0: same.
   double subject_error_pct = 0;
   // Shutter time (realistic preset): each frame integrates the scene over
   // [t - exposure_s / 2, t + exposure_s / 2], one instant per supersample position.
