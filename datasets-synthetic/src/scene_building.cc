@@ -139,9 +139,6 @@ ik::Skeleton PerturbSubject(const ik::Skeleton& s, double pct, unsigned seed) {
   return out;
 }
 
-namespace {
-
-// The lowest world height of a segment's box under `world_from_link`.
 double LowestBoxCorner(const ik::Box& b, const ik::Frame<double>& world_from_link) {
   double lowest = std::numeric_limits<double>::infinity();
   for (int c = 0; c < 8; ++c) {
@@ -151,8 +148,6 @@ double LowestBoxCorner(const ik::Box& b, const ik::Frame<double>& world_from_lin
   }
   return lowest;
 }
-
-}  // namespace
 
 std::function<Eigen::VectorXd(double)> AdaptMotionToSubject(
     const ik::Skeleton& template_subject, const ik::Skeleton& subject,

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "muybridge/ik/kinematics.h"
 #include "muybridge/ik/skeleton.h"
 
 namespace muybridge::synth {
@@ -52,6 +53,9 @@ void BodyExtent(const ik::Skeleton& s, const std::vector<Eigen::VectorXd>& poses
 // The motion is not adapted: posed with the template's DOFs, a perturbed subject's feet
 // sit up to pct % of the leg length above or below the ground (AdaptMotionToSubject).
 ik::Skeleton PerturbSubject(const ik::Skeleton& s, double pct, unsigned seed);
+
+// The lowest world height (y) of the corners of box `b` of a segment at world_from_link.
+double LowestBoxCorner(const ik::Box& b, const ik::Frame<double>& world_from_link);
 
 // The poses of `pose_at` (the template's motion) re-posed for `subject` (PerturbSubject of
 // `template_subject`) so that its feet stand where the template's do: at every time the

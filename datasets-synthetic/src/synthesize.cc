@@ -71,13 +71,7 @@ std::string ContactsCsv(const Scene& scene, const ik::Motion& motion) {
   for (size_t i = 0; i < motion.frames.size(); ++i) {
     const auto world = ik::ComputeWorldFrames(s, motion.poses[i]);
     for (int j : feet) {
-      const ik::Box& b = s.joints[j].body;
-      double lowest = std::numeric_limits<double>::infinity();
-      for (int c = 0; c < 8; ++c) {
-        const Eigen::Vector3d u(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
-        lowest =
-            std::min(lowest, (world[j] * Eigen::Vector3d(b.center + b.size.cwiseProduct(u))).y());
-      }
+      const double lowest = LowestBoxCorner(s.joints[j].body, world[j]);
       out << motion.frames[i] << ',' << s.joints[j].name << ','
           << (lowest <= scene.contact_height_m ? 1 : 0) << '\n';
     }

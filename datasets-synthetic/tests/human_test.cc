@@ -334,14 +334,7 @@ TEST(PerturbSubjectTest, TenPercentStaysWithinTenPercentAndValid) {
 
 // The lowest world height of joint j's box in `pose`.
 double Sole(const ik::Skeleton& s, const Eigen::VectorXd& pose, int j) {
-  const auto world = ik::ComputeWorldFrames(s, pose);
-  const ik::Box& b = s.joints[j].body;
-  double lowest = 1e9;
-  for (int c = 0; c < 8; ++c) {
-    const Eigen::Vector3d u(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
-    lowest = std::min(lowest, (world[j] * Eigen::Vector3d(b.center + b.size.cwiseProduct(u))).y());
-  }
-  return lowest;
+  return LowestBoxCorner(s.joints[j].body, ik::ComputeWorldFrames(s, pose)[j]);
 }
 
 // A subject 10 % off the template, posed by AdaptMotionToSubject, keeps each planted foot's
