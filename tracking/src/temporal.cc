@@ -109,6 +109,9 @@ class TemporalTracker {
   // Detects at scale 1 in the box around the wanted tags' crops, grown on each side by
   // subject_grow times its larger side.
   std::map<int, TagDetection> DetectRegion(const cv::Mat& grey, const std::vector<Wanted>& wanted);
+  // `box` grown on each side by subject_grow times its larger side, its top-left corner
+  // aligned to the crop alignment, clipped to the image.
+  cv::Rect SubjectRegion(const cv::Rect2d& box, const cv::Size& image) const;
   // Detects in the crops (merged where that saves pixels); when they would cost more than
   // roi_max_area_fraction of a full-frame pass and `or_full`, a full-frame pass instead.
   // Time goes to `seconds` (thread CPU; default roi_s).
@@ -195,13 +198,7 @@ std::map<int, TagDetection> TemporalTracker::DetectScheduled(const cv::Mat& grey
   for (const auto& [id, s] : tags_) points.insert(points.end(), s.corners.begin(), s.corners.end());
   if (points.empty()) return found;
   const cv::Rect2d box = cv::boundingRect(points);
-  const double grow = t_.subject_grow * std::max(box.width, box.height);
-  const cv::Rect region =
-      cv::Rect(cv::Point(static_cast<int>(std::floor((box.x - grow) / align_)) * align_,
-                         static_cast<int>(std::floor((box.y - grow) / align_)) * align_),
-               cv::Point(static_cast<int>(std::ceil(box.br().x + grow)),
-                         static_cast<int>(std::ceil(box.br().y + grow)))) &
-      cv::Rect(0, 0, grey.cols, grey.rows);
+  const cv::Rect region = SubjectRegion(box, grey.size());
   // Not when it would cost more than a full frame at scale 1 (a near subject has large tags).
   if (region.area() * t_.subject_scale * t_.subject_scale > grey.total()) {
     return found;
@@ -220,18 +217,21 @@ std::map<int, TagDetection> TemporalTracker::DetectScheduled(const cv::Mat& grey
   return found;
 }
 
+cv::Rect TemporalTracker::SubjectRegion(const cv::Rect2d& box, const cv::Size& image) const {
+  const double grow = t_.subject_grow * std::max(box.width, box.height);
+  return cv::Rect(cv::Point(static_cast<int>(std::floor((box.x - grow) / align_)) * align_,
+                            static_cast<int>(std::floor((box.y - grow) / align_)) * align_),
+                  cv::Point(static_cast<int>(std::ceil(box.br().x + grow)),
+                            static_cast<int>(std::ceil(box.br().y + grow)))) &
+         cv::Rect(cv::Point(0, 0), image);
+}
+
 std::map<int, TagDetection> TemporalTracker::DetectRegion(const cv::Mat& grey,
                                                           const std::vector<Wanted>& wanted) {
   cv::Rect box;
   for (const Wanted& w : wanted) box = box.empty() ? w.rect : (box | w.rect);
   if (box.empty()) return {};
-  const double grow = t_.subject_grow * std::max(box.width, box.height);
-  const cv::Rect region =
-      cv::Rect(cv::Point(static_cast<int>(std::floor((box.x - grow) / align_)) * align_,
-                         static_cast<int>(std::floor((box.y - grow) / align_)) * align_),
-               cv::Point(static_cast<int>(std::ceil(box.br().x + grow)),
-                         static_cast<int>(std::ceil(box.br().y + grow)))) &
-      cv::Rect(0, 0, grey.cols, grey.rows);
+  const cv::Rect region = SubjectRegion(box, grey.size());
   ++out_->region_passes;
   return DetectInCrops(grey, {Crop{region, 1.0, false, t_.region_decimate}}, false,
                        &out_->region_s);
