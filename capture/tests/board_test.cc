@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <fstream>
+#include <string>
 
 #include "muybridge/capture/camera.h"
 #include "muybridge/capture/io.h"
@@ -13,14 +14,24 @@ namespace muybridge {
 namespace {
 namespace fs = std::filesystem;
 
-BoardSpec TestBoard() {
+BoardSpec MakeBoard(int rows, int cols, double tag_size, double gap, int first_id) {
   BoardSpec b;
-  b.rows = 5;
-  b.cols = 7;
-  b.tag_size = 0.06;
-  b.gap = 0.015;
-  b.first_id = 100;
+  b.rows = rows;
+  b.cols = cols;
+  b.tag_size = tag_size;
+  b.gap = gap;
+  b.first_id = first_id;
   return b;
+}
+
+BoardSpec TestBoard() { return MakeBoard(5, 7, 0.06, 0.015, 100); }
+
+// An empty folder of its own under the system's temporary one (this process's id in its
+// name), for a test to write into and remove.
+fs::path FreshTempDir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  return dir;
 }
 
 TEST(Board, LayoutRowMajorFromTopLeft) {
@@ -98,9 +109,7 @@ TEST(Board, IsValid) {
 }
 
 TEST(Board, JsonRoundTripAndErrors) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("muybridge_board_test_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const fs::path dir = FreshTempDir("muybridge_board_test");
   const fs::path path = dir / "calib" / "board.json";
   const BoardSpec b = TestBoard();
   WriteBoard(path, b);
@@ -143,21 +152,10 @@ TEST(Board, JsonRoundTripAndErrors) {
   fs::remove_all(dir);
 }
 
-}  // namespace
-}  // namespace muybridge
-
-namespace muybridge {
-namespace {
-
 // A two-faced board: the back's grid as seen from the back (the board turned about its
 // vertical axis), in the plane y = -thickness, normals along -y; ids, faces and JSON.
 TEST(Board, TwoFaced) {
-  BoardSpec b;
-  b.rows = 2;
-  b.cols = 3;
-  b.tag_size = 0.1;
-  b.gap = 0.02;
-  b.first_id = 10;
+  BoardSpec b = MakeBoard(2, 3, 0.1, 0.02, 10);
   b.back_first_id = 16;
   b.thickness = 0.01;
   std::string why;
@@ -196,9 +194,7 @@ TEST(Board, TwoFaced) {
   bad.thickness = -0.01;
   EXPECT_FALSE(bad.IsValid(&why));
   // JSON: the back's keys round-trip, and a one-faced board writes none.
-  const fs::path dir =
-      fs::temp_directory_path() / ("muybridge_board_test2_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const fs::path dir = FreshTempDir("muybridge_board_test2");
   WriteBoard(dir / "board.json", b);
   const BoardSpec r = ReadBoard(dir / "board.json");
   EXPECT_EQ(r.back_first_id, 16);

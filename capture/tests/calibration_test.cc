@@ -9,6 +9,9 @@
 #include <cmath>
 #include <map>
 #include <random>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "muybridge/capture/io.h"
 
@@ -31,31 +34,39 @@ Eigen::Matrix3d LookAt(const Eigen::Vector3d& center, const Eigen::Vector3d& tar
   return R;
 }
 
+// Camera "cam<i>" (two digits), 1280 x 720, with focal lengths fx, fy, principal point
+// (cx, cy) and distortion `dist`, at `center` in the world looking at `target`.
+Camera TestCamera(int i, double fx, double fy, double cx, double cy, std::vector<double> dist,
+                  const Eigen::Vector3d& center, const Eigen::Vector3d& target) {
+  Camera cam;
+  char name[16];
+  std::snprintf(name, sizeof(name), "cam%02d", i);
+  cam.name = name;
+  cam.width = 1280;
+  cam.height = 720;
+  cam.K << fx, 0, cx, 0, fy, cy, 0, 0, 1;
+  cam.dist = std::move(dist);
+  cam.R = LookAt(center, target);
+  cam.t = -cam.R * center;
+  return cam;
+}
+
 // Cameras on a 3.2 m ring, 2.0-2.4 m high (looking down, as mocap cameras are mounted), each
 // with its own lens.
 Rig TruthRig(int count, double k3) {
   Rig rig;
   for (int i = 0; i < count; ++i) {
-    Camera cam;
-    char name[16];
-    std::snprintf(name, sizeof(name), "cam%02d", i);
-    cam.name = name;
-    cam.width = 1280;
-    cam.height = 720;
     const double fx = 1100 + 40 * std::sin(1.7 * i);
     const double fy = fx * (1 + 0.002 * ((i % 3) - 1));
-    cam.K << fx, 0, 640 + 9 * std::cos(1.3 * i), 0, fy, 360 + 7 * std::sin(0.7 * i), 0, 0, 1;
     // k1 spans -0.2 .. +0.2 over the ring; small k2 and tangential terms; k3 up to `k3`.
     const double k1 = 0.2 * std::cos(kPi * i / (count - 1));
-    cam.dist = {k1, 0.03 * std::sin(2.3 * i), 4e-4 * std::cos(i), -3e-4 * std::sin(1.1 * i),
-                k3 * std::cos(0.9 * i)};
     const double a = 2 * kPi * i / count + 0.05 * std::sin(3.0 * i);
-    const Eigen::Vector3d center(3.2 * std::cos(a), 2.0 + 0.2 * (i % 3), 3.2 * std::sin(a));
-    const Eigen::Vector3d target(0.1 * std::sin(i), 0.7 + 0.05 * std::cos(i),
-                                 0.1 * std::cos(2.0 * i));
-    cam.R = LookAt(center, target);
-    cam.t = -cam.R * center;
-    rig.cameras.push_back(cam);
+    rig.cameras.push_back(TestCamera(
+        i, fx, fy, 640 + 9 * std::cos(1.3 * i), 360 + 7 * std::sin(0.7 * i),
+        {k1, 0.03 * std::sin(2.3 * i), 4e-4 * std::cos(i), -3e-4 * std::sin(1.1 * i),
+         k3 * std::cos(0.9 * i)},
+        Eigen::Vector3d(3.2 * std::cos(a), 2.0 + 0.2 * (i % 3), 3.2 * std::sin(a)),
+        Eigen::Vector3d(0.1 * std::sin(i), 0.7 + 0.05 * std::cos(i), 0.1 * std::cos(2.0 * i))));
   }
   return rig;
 }
@@ -112,7 +123,25 @@ struct Synthetic {
   std::vector<cv::Size> sizes;
   std::vector<std::pair<int, int>> outlier_views;  // (camera, frame) of gross outlier views
   int wrong_tags = 0;                              // tags with their corners misnumbered
+
+  void AddCamera(const Camera& cam) {
+    truth.cameras.push_back(cam);
+    names.push_back(cam.name);
+    sizes.emplace_back(cam.width, cam.height);
+  }
 };
+
+// The board of the synthetic takes: 5 x 7 tags of 8 cm with 2 cm gaps (70 x 50 cm), ids
+// from 300.
+BoardSpec TestBoard() {
+  BoardSpec b;
+  b.rows = 5;
+  b.cols = 7;
+  b.tag_size = 0.08;
+  b.gap = 0.02;
+  b.first_id = 300;
+  return b;
+}
 
 // The tags camera `c` sees of the board at `world_from_board`, with noise.
 std::vector<BoardObservation> ViewOf(const Synthetic& s, int c, int frame,
@@ -136,16 +165,8 @@ std::vector<BoardObservation> ViewOf(const Synthetic& s, int c, int frame,
 // views of a camera out of sync (the board of two frames later), three tags numbered wrongly.
 Synthetic MakeSynthetic(int cameras, unsigned seed, bool outliers, double k3 = 0.0) {
   Synthetic s;
-  s.truth = TruthRig(cameras, k3);
-  s.board.rows = 5;
-  s.board.cols = 7;
-  s.board.tag_size = 0.08;
-  s.board.gap = 0.02;
-  s.board.first_id = 300;
-  for (const auto& c : s.truth.cameras) {
-    s.names.push_back(c.name);
-    s.sizes.emplace_back(c.width, c.height);
-  }
+  for (const Camera& c : TruthRig(cameras, k3).cameras) s.AddCamera(c);
+  s.board = TestBoard();
   std::mt19937 rng(seed);
   std::map<std::pair<int, int>, std::vector<BoardObservation>> views;  // (camera, frame)
   // Outliers go into views of moving frames with at least 8 tags, in frames where at least
@@ -217,6 +238,23 @@ double RotationErrorDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
   return Eigen::AngleAxisd(a * b.transpose()).angle() * 180 / kPi;
 }
 
+double CenterErrorMm(const Camera& est, const Camera& truth) {
+  return (est.center_in_world() - truth.center_in_world()).norm() * 1000;
+}
+
+// The one-line message of the Error that Calibrate (default options) throws for these
+// observations of `s`'s cameras and `board`; a failure, and "", when it throws none.
+std::string CalibrateError(const Synthetic& s, const std::vector<BoardObservation>& obs,
+                           const BoardSpec& board) {
+  try {
+    Calibrate(obs, s.names, s.sizes, board, CalibrationOptions{}, nullptr);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "no error";
+  return "";
+}
+
 TEST(Calibration, RecoversSyntheticRing) {
   const Synthetic& s = Ring8();
   CalibrationOptions options;
@@ -238,7 +276,7 @@ TEST(Calibration, RecoversSyntheticRing) {
     EXPECT_EQ(est.width, 1280);
     EXPECT_EQ(est.height, 720);
     ASSERT_EQ(est.dist.size(), 5u);
-    const double center_mm = (est.center_in_world() - tru.center_in_world()).norm() * 1000;
+    const double center_mm = CenterErrorMm(est, tru);
     const double rot_deg = RotationErrorDeg(est.R, tru.R);
     std::printf("  %s: centre %.3f mm, rotation %.4f deg, fx %+.2f fy %+.2f cx %+.2f cy %+.2f px\n",
                 est.name.c_str(), center_mm, rot_deg, est.K(0, 0) - tru.K(0, 0),
@@ -314,8 +352,7 @@ TEST(Calibration, EstimatesK3WhenAsked) {
   for (size_t i = 0; i < rig.cameras.size(); ++i) {
     const Camera& est = rig.cameras[i];
     const Camera& tru = s.truth.cameras[i];
-    max_center_mm =
-        std::max(max_center_mm, (est.center_in_world() - tru.center_in_world()).norm() * 1000);
+    max_center_mm = std::max(max_center_mm, CenterErrorMm(est, tru));
     max_rot_deg = std::max(max_rot_deg, RotationErrorDeg(est.R, tru.R));
     EXPECT_NE(est.dist[4], 0.0);
     // Away from the image's border (100 px): at the border, where the board never went, a
@@ -339,30 +376,15 @@ TEST(Calibration, EstimatesK3WhenAsked) {
 // recovered; without them (the same frames, the back's tags unseen) the graph falls apart.
 TEST(Calibration, TwoFacedBoardLinksFacingLines) {
   Synthetic s;
-  s.board.rows = 5;
-  s.board.cols = 7;
-  s.board.tag_size = 0.08;
-  s.board.gap = 0.02;
-  s.board.first_id = 300;
+  s.board = TestBoard();
   s.board.back_first_id = 335;
   s.board.thickness = 0.01;
   for (int i = 0; i < 6; ++i) {
-    Camera cam;
-    char name[16];
-    std::snprintf(name, sizeof(name), "cam%02d", i);
-    cam.name = name;
-    cam.width = 1280;
-    cam.height = 720;
     const double fx = 1000 + 30 * std::sin(1.3 * i);
-    cam.K << fx, 0, 640 + 6 * std::cos(i), 0, fx, 360 + 5 * std::sin(i), 0, 0, 1;
-    cam.dist = {-0.1 + 0.02 * i, 0.01, 2e-4 * std::cos(i), -2e-4 * std::sin(i), 0};
     const double side = i < 3 ? -1 : 1, z = 1.5 * (i % 3);
-    const Eigen::Vector3d center(3.0 * side, 1.6, z);
-    cam.R = LookAt(center, Eigen::Vector3d(0, 0.9, z));
-    cam.t = -cam.R * center;
-    s.truth.cameras.push_back(cam);
-    s.names.push_back(cam.name);
-    s.sizes.emplace_back(cam.width, cam.height);
+    s.AddCamera(TestCamera(i, fx, fx, 640 + 6 * std::cos(i), 360 + 5 * std::sin(i),
+                           {-0.1 + 0.02 * i, 0.01, 2e-4 * std::cos(i), -2e-4 * std::sin(i), 0},
+                           Eigen::Vector3d(3.0 * side, 1.6, z), Eigen::Vector3d(0, 0.9, z)));
   }
   std::mt19937 rng(11);
   auto pose = [](int f) {
@@ -392,7 +414,7 @@ TEST(Calibration, TwoFacedBoardLinksFacingLines) {
   for (size_t i = 0; i < rig.cameras.size(); ++i) {
     const Camera& est = rig.cameras[i];
     const Camera& tru = s.truth.cameras[i];
-    const double center_mm = (est.center_in_world() - tru.center_in_world()).norm() * 1000;
+    const double center_mm = CenterErrorMm(est, tru);
     const double rot_deg = RotationErrorDeg(est.R, tru.R);
     std::printf("  %s: centre %.3f mm, rotation %.4f deg\n", est.name.c_str(), center_mm, rot_deg);
     // 0.2 px noise: the acceptance's 5 mm and 0.1° with room (the ring test sees 1.3 mm).
@@ -403,12 +425,8 @@ TEST(Calibration, TwoFacedBoardLinksFacingLines) {
   // A one-faced board (the back's ids unknown): the far line is cut off from the near one.
   BoardSpec front_only = s.board;
   front_only.back_first_id = -1;
-  try {
-    Calibrate(s.obs, s.names, s.sizes, front_only, CalibrationOptions{}, nullptr);
-    FAIL() << "no error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("not connected"), std::string::npos) << e.what();
-  }
+  const std::string what = CalibrateError(s, s.obs, front_only);
+  EXPECT_NE(what.find("not connected"), std::string::npos) << what;
 }
 
 TEST(Calibration, DisconnectedCameraIsNamed) {
@@ -416,15 +434,10 @@ TEST(Calibration, DisconnectedCameraIsNamed) {
   // cam05 films at other times than everybody else: it shares no frame with them.
   for (auto& ob : s.obs)
     if (ob.camera == 5) ob.frame += 100000;
-  try {
-    Calibrate(s.obs, s.names, s.sizes, s.board, CalibrationOptions{}, nullptr);
-    FAIL() << "no error";
-  } catch (const Error& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find("not connected"), std::string::npos) << what;
-    EXPECT_NE(what.find("cam05 cut off"), std::string::npos) << what;
-    EXPECT_EQ(what.find('\n'), std::string::npos) << what;
-  }
+  const std::string what = CalibrateError(s, s.obs, s.board);
+  EXPECT_NE(what.find("not connected"), std::string::npos) << what;
+  EXPECT_NE(what.find("cam05 cut off"), std::string::npos) << what;
+  EXPECT_EQ(what.find('\n'), std::string::npos) << what;
 }
 
 TEST(Calibration, InputErrors) {
@@ -440,12 +453,8 @@ TEST(Calibration, InputErrors) {
   EXPECT_THROW(Calibrate(s.obs, s.names, sizes, s.board, CalibrationOptions{}, nullptr), Error);
   std::vector<BoardObservation> obs = {s.obs.front()};
   obs[0].camera = 8;
-  try {
-    Calibrate(obs, s.names, s.sizes, s.board, CalibrationOptions{}, nullptr);
-    FAIL() << "no error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("camera index 8"), std::string::npos) << e.what();
-  }
+  const std::string what = CalibrateError(s, obs, s.board);
+  EXPECT_NE(what.find("camera index 8"), std::string::npos) << what;
 }
 
 // Without the still board on the ground there is no world frame: a clear error.
@@ -454,13 +463,8 @@ TEST(Calibration, NoGroundIsAnError) {
   std::vector<BoardObservation> moving;
   for (const auto& ob : s.obs)
     if (ob.frame < kGroundFirst || ob.frame > kGroundLast) moving.push_back(ob);
-  try {
-    Calibrate(moving, s.names, s.sizes, s.board, CalibrationOptions{}, nullptr);
-    FAIL() << "no error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("no still board on the ground"), std::string::npos)
-        << e.what();
-  }
+  const std::string what = CalibrateError(s, moving, s.board);
+  EXPECT_NE(what.find("no still board on the ground"), std::string::npos) << what;
 }
 
 // The tangential prior acts on p1, p2 only as far as its sigma says: a very tight one holds

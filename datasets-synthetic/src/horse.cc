@@ -392,11 +392,8 @@ Scene MakeHorseGallopScene(bool travel) {
   for (const auto& q : poses) {
     const auto frames = ik::ComputeWorldFrames(scene.subject, q);
     for (size_t j = 0; j < frames.size(); ++j) {
-      const ik::Box& b = scene.subject.joints[j].body;
-      for (int c = 0; c < 8; ++c) {
-        const Eigen::Vector3d u(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
-        corners.push_back(frames[j] * Eigen::Vector3d(b.center + b.size.cwiseProduct(u)));
-      }
+      for (const Eigen::Vector3d& c : scene.subject.joints[j].body.Corners())
+        corners.push_back(frames[j] * c);
     }
   }
   auto framed = [&](double radius) {

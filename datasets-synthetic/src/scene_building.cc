@@ -50,10 +50,8 @@ void BodyExtent(const ik::Skeleton& s, const std::vector<Eigen::VectorXd>& poses
     for (size_t j = 0; j < s.joints.size(); ++j) {
       const ik::Box& b = s.joints[j].body;
       if (b.empty()) continue;
-      for (int c = 0; c < 8; ++c) {
-        const Eigen::Vector3d corner(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
-        const Eigen::Vector3d p =
-            frames[j] * Eigen::Vector3d(b.center + b.size.cwiseProduct(corner));
+      for (const Eigen::Vector3d& corner : b.Corners()) {
+        const Eigen::Vector3d p = frames[j] * corner;
         *lo = lo->cwiseMin(p);
         *hi = hi->cwiseMax(p);
       }
@@ -141,11 +139,8 @@ ik::Skeleton PerturbSubject(const ik::Skeleton& s, double pct, unsigned seed) {
 
 double LowestBoxCorner(const ik::Box& b, const ik::Frame<double>& world_from_link) {
   double lowest = std::numeric_limits<double>::infinity();
-  for (int c = 0; c < 8; ++c) {
-    const Eigen::Vector3d u(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
-    lowest = std::min(lowest,
-                      (world_from_link * Eigen::Vector3d(b.center + b.size.cwiseProduct(u))).y());
-  }
+  for (const Eigen::Vector3d& corner : b.Corners())
+    lowest = std::min(lowest, (world_from_link * corner).y());
   return lowest;
 }
 

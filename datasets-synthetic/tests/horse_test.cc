@@ -14,20 +14,16 @@
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/synth/synth.h"
+#include "ring_views.h"
 
 namespace muybridge::synth {
 namespace {
 
 namespace fs = std::filesystem;
 
-Eigen::Vector3d Corner(const ik::Box& b, int c) {
-  const Eigen::Vector3d u(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
-  return b.center + b.size.cwiseProduct(u);
-}
-
 double LowestY(const ik::Skeleton& s, const std::vector<ik::Frame<double>>& f, int j) {
   double lo = 1e9;
-  for (int c = 0; c < 8; ++c) lo = std::min(lo, (f[j] * Corner(s.joints[j].body, c)).y());
+  for (const Eigen::Vector3d& c : s.joints[j].body.Corners()) lo = std::min(lo, (f[j] * c).y());
   return lo;
 }
 
@@ -65,8 +61,8 @@ TEST(HorseTest, IsAHorse) {
   const auto f = ik::ComputeWorldFrames(s, scene.pose_at(0));
   const int thorax = s.Find("thorax");
   double top = -1e9;
-  for (int c = 0; c < 8; ++c)
-    top = std::max(top, (f[thorax] * Corner(s.joints[thorax].body, c)).y());
+  for (const Eigen::Vector3d& c : s.joints[thorax].body.Corners())
+    top = std::max(top, (f[thorax] * c).y());
   EXPECT_NEAR(top, 1.6, 0.1);
   // Every segment carries tags; ids 0.. in order; 8-15 cm.
   std::map<int, int> per_segment;
@@ -220,34 +216,25 @@ TEST(HorseTest, RingFramesTheHorseAndSeesItsTags) {
   const Scene scene = MakeScene("horse-gallop");
   const ik::Skeleton& s = scene.subject;
   const Rig rig = MakeRig("ring", 8, 1280, 720, scene, 0);
-  RenderOptions ro;
-  ro.supersample = 1;
-  Renderer renderer(s, ro);
-  const int nseg = static_cast<int>(s.joints.size());
-  int seen = 0, total = 0;
-  for (int i = 0; i < 12; ++i) {
-    const Eigen::VectorXd q = scene.pose_at(scene.period_s * i / 12.0);
-    const auto f = ik::ComputeWorldFrames(s, q);
-    std::vector<int> cams(nseg, 0);
-    for (const Camera& cam : rig.cameras) {
-      for (int j = 0; j < nseg; ++j)
-        for (int c = 0; c < 8; ++c) {
-          const Eigen::Vector3d x = cam.K * (cam.R * (f[j] * Corner(s.joints[j].body, c)) + cam.t);
+  constexpr int kFrames = 12;
+  for (int i = 0; i < kFrames; ++i) {
+    const auto f = ik::ComputeWorldFrames(s, scene.pose_at(scene.period_s * i / kFrames));
+    for (const Camera& cam : rig.cameras)
+      for (size_t j = 0; j < f.size(); ++j)
+        for (const Eigen::Vector3d& c : s.joints[j].body.Corners()) {
+          const Eigen::Vector3d x = cam.K * (cam.R * (f[j] * c) + cam.t);
           ASSERT_GT(x.z(), 0);
           EXPECT_GE(x.x() / x.z(), 0);
           EXPECT_LE(x.x() / x.z(), cam.width - 1);
           EXPECT_GE(x.y() / x.z(), 0);
           EXPECT_LE(x.y() / x.z(), cam.height - 1);
         }
-      const View v = renderer.Render(q, cam);
-      std::vector<bool> any(nseg, false);
-      for (size_t m = 0; m < v.tags.size(); ++m)
-        if (v.tags[m].visible) any[s.markers[m].segment] = true;
-      for (int j = 0; j < nseg; ++j) cams[j] += any[j] ? 1 : 0;
-    }
-    for (int j = 0; j < nseg; ++j) seen += cams[j] >= 2 ? 1 : 0;
-    total += nseg;
   }
+  const std::vector<int> frames = FramesSeenByTwoCameras(
+      scene, rig, scene.period_s, kFrames, [](const TagView& t) { return t.visible; });
+  int seen = 0;
+  for (int n : frames) seen += n;
+  const int total = kFrames * static_cast<int>(s.joints.size());
   // Most segments (> 75 % of segment-frames) show a visible tag to at least two cameras.
   EXPECT_GT(seen, 0.75 * total) << seen << " of " << total;
 }

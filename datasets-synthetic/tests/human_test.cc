@@ -16,25 +16,17 @@
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/synth/synth.h"
+#include "ring_views.h"
 
 namespace muybridge::synth {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::array<Eigen::Vector3d, 8> Corners(const ik::Box& b) {
-  std::array<Eigen::Vector3d, 8> c;
-  for (int i = 0; i < 8; ++i) {
-    const Eigen::Vector3d u(i & 1 ? 0.5 : -0.5, i & 2 ? 0.5 : -0.5, i & 4 ? 0.5 : -0.5);
-    c[i] = b.center + b.size.cwiseProduct(u);
-  }
-  return c;
-}
-
 // The lowest corner height of a joint's box.
 double Lowest(const std::vector<ik::Frame<double>>& frames, const ik::Skeleton& s, int j) {
   double lo = 1e9;
-  for (const auto& c : Corners(s.joints[j].body)) lo = std::min(lo, (frames[j] * c).y());
+  for (const auto& c : s.joints[j].body.Corners()) lo = std::min(lo, (frames[j] * c).y());
   return lo;
 }
 
@@ -127,11 +119,11 @@ GaitStats Measure(const Scene& scene, double duration) {
   for (int i = 0; i <= static_cast<int>(duration * 480); ++i) {
     const auto frames = ik::ComputeWorldFrames(s, scene.pose_at(i / 480.0));
     for (size_t j = 0; j < s.joints.size(); ++j)
-      for (const auto& c : Corners(s.joints[j].body))
+      for (const auto& c : s.joints[j].body.Corners())
         st.lowest = std::min(st.lowest, (frames[j] * c).y());
     for (const char* n : {"ankle_l", "ankle_r", "toe_l", "toe_r"}) {
       const int j = s.Find(n);
-      const auto corners = Corners(s.joints[j].body);
+      const auto corners = s.joints[j].body.Corners();
       for (int c = 0; c < 8; ++c) {
         const Eigen::Vector3d p = frames[j] * corners[c];
         const auto key = std::make_pair(j, c);
@@ -213,29 +205,12 @@ TEST(HumanTest, MakeSceneKnowsTheHumans) {
 // detector finds nearly every view; tracking/bench/classify_misses.py on the horse ring).
 std::map<std::string, double> TwoCameraFractions(const Scene& scene, double duration, int frames) {
   const ik::Skeleton& s = scene.subject;
-  const Rig rig = MakeRig("ring", 8, 1280, 720, scene, 0);
-  RenderOptions ro;
-  ro.supersample = 1;
-  Renderer renderer(s, ro);
-  const int nseg = static_cast<int>(s.joints.size());
-  std::vector<int> good(nseg, 0);
-  for (int i = 0; i < frames; ++i) {
-    const Eigen::VectorXd q = scene.pose_at(duration * i / frames);
-    std::vector<int> cams(nseg, 0);
-    for (const Camera& cam : rig.cameras) {
-      const View v = renderer.Render(q, cam);
-      std::vector<bool> any(nseg, false);
-      for (size_t m = 0; m < v.tags.size(); ++m) {
-        const TagView& t = v.tags[m];
-        if (t.visible && t.min_edge_px >= 18 && t.view_angle_deg <= 70)
-          any[s.markers[m].segment] = true;
-      }
-      for (int j = 0; j < nseg; ++j) cams[j] += any[j] ? 1 : 0;
-    }
-    for (int j = 0; j < nseg; ++j) good[j] += cams[j] >= 2 ? 1 : 0;
-  }
+  const std::vector<int> good = FramesSeenByTwoCameras(
+      scene, MakeRig("ring", 8, 1280, 720, scene, 0), duration, frames,
+      [](const TagView& t) { return t.visible && t.min_edge_px >= 18 && t.view_angle_deg <= 70; });
   std::map<std::string, double> out;
-  for (int j = 0; j < nseg; ++j) out[s.joints[j].name] = static_cast<double>(good[j]) / frames;
+  for (size_t j = 0; j < good.size(); ++j)
+    out[s.joints[j].name] = static_cast<double>(good[j]) / frames;
   return out;
 }
 

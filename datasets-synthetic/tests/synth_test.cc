@@ -202,11 +202,8 @@ TEST(SceneTest, LegMotionStaysWithinLimitsAndAboveGround) {
     const auto frames = ik::ComputeWorldFrames(s, q);
     double foot_lowest = 1e9;
     for (size_t j = 0; j < s.joints.size(); ++j)
-      for (int c = 0; c < 8; ++c) {
-        const Eigen::Vector3d u(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
-        const Eigen::Vector3d p =
-            frames[j] *
-            Eigen::Vector3d(s.joints[j].body.center + s.joints[j].body.size.cwiseProduct(u));
+      for (const Eigen::Vector3d& c : s.joints[j].body.Corners()) {
+        const Eigen::Vector3d p = frames[j] * c;
         lowest = std::min(lowest, p.y());
         if (static_cast<int>(j) == foot) foot_lowest = std::min(foot_lowest, p.y());
         EXPECT_LE((p - scene.volume_center).norm(), scene.volume_radius + 1e-6);

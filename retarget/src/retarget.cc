@@ -42,11 +42,8 @@ double StandingHeight(const ik::Skeleton& s, int j, double ground_y) {
     lowest = std::min(lowest, w[k].p.y());
     const ik::Box& body = s.joints[k].body;
     if (body.empty()) continue;
-    for (int c = 0; c < 8; ++c) {
-      const Eigen::Vector3d corner(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5, c & 4 ? 0.5 : -0.5);
-      lowest =
-          std::min(lowest, (w[k].p + w[k].R * (body.center + corner.cwiseProduct(body.size))).y());
-    }
+    for (const Eigen::Vector3d& corner : body.Corners())
+      lowest = std::min(lowest, (w[k].p + w[k].R * corner).y());
   }
   return w[j].p.y() - lowest;
 }

@@ -38,6 +38,18 @@ struct Box {
   Eigen::Vector3d center = Eigen::Vector3d::Zero();  // metres, in the link frame
   Eigen::Vector3d size = Eigen::Vector3d::Zero();    // full edge lengths, metres
   bool empty() const { return size.minCoeff() <= 0; }
+  // Corner c (0-7) in the link frame: on the +x face when bit 0 of c is set (else -x), +y
+  // when bit 1 is, +z when bit 2 is.
+  Eigen::Vector3d Corner(int c) const {
+    return center + size.cwiseProduct(Eigen::Vector3d(c & 1 ? 0.5 : -0.5, c & 2 ? 0.5 : -0.5,
+                                                      c & 4 ? 0.5 : -0.5));
+  }
+  // The eight corners, corner c at index c.
+  std::array<Eigen::Vector3d, 8> Corners() const {
+    std::array<Eigen::Vector3d, 8> out;
+    for (int c = 0; c < 8; ++c) out[c] = Corner(c);
+    return out;
+  }
 };
 
 struct Joint {
