@@ -350,10 +350,14 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   } else {
     results = ik::SolveSequence(subject, *solver, per_frame, &summary);
   }
+  // ms_per_frame: the solvers' own thread CPU time (IkSummary::cpu_seconds), so that other
+  // processes' load does not decide it; file reading is outside it, wall_s has it all.
+  double solve_cpu_s = summary.cpu_seconds;
   if (options.smooth) {  // the per-frame solve is the smoothing's initial guess (smoothing.h)
     ik::SmoothingOptions so;
     so.fps = take.fps;
     results = ik::SmoothSequence(subject, ik_options, so, per_frame, results, &summary);
+    solve_cpu_s += summary.cpu_seconds;
   }
   const double solve_s = Seconds(t0);
 
@@ -387,7 +391,8 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
        {"frames", static_cast<int>(results.size())},
        {"solved", summary.solved},
        {"flagged", summary.flagged},
-       {"ms_per_frame", results.empty() ? 0.0 : 1000.0 * solve_s / results.size()},
+       {"ms_per_frame", results.empty() ? 0.0 : 1000.0 * solve_cpu_s / results.size()},
+       {"wall_ms_per_frame", results.empty() ? 0.0 : 1000.0 * solve_s / results.size()},
        {"mean_iterations", summary.mean_iterations},
        {"solver", options.solver},
        // gradient descent fits the markers only (it has no ray residuals)

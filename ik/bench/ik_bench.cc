@@ -12,8 +12,10 @@
 
 #include <cstdlib>
 #include <random>
+#include <sstream>
 
 #include "leg_fixture.h"
+#include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
 #include "muybridge/ik/smoothing.h"
 #include "muybridge/ik/solver.h"
@@ -134,11 +136,11 @@ void SolveTake(benchmark::State& state, const Take& take, bool ceres, bool smoot
   long runs = 0;
   for (auto _ : state) {
     res = SolveSequence(take.s, *solver, take.frames, &summary);
-    seconds += summary.total_seconds;
+    seconds += summary.cpu_seconds;
     if (smooth) {
       res = SmoothSequence(take.s, IkOptions{}, SmoothingOptions{}, take.frames, res,
                            &smooth_summary);
-      seconds += smooth_summary.total_seconds;
+      seconds += smooth_summary.cpu_seconds;
     }
     ++runs;
   }
@@ -159,7 +161,8 @@ void SolveTake(benchmark::State& state, const Take& take, bool ceres, bool smoot
       ++n;
     }
   }
-  state.counters["ms_per_frame"] = 1000 * seconds / (runs * frames);  // wall clock, as the report
+  // The solving thread's CPU time, as the report's ms_per_frame.
+  state.counters["ms_per_frame"] = 1000 * seconds / (runs * frames);
   state.counters["solved"] = solved;
   state.counters["max_dof_err_deg"] = worst * 180 / M_PI;
   state.counters["joint_rmse_deg"] = n ? std::sqrt(sum2 / n) * 180 / M_PI : 0;
@@ -220,6 +223,48 @@ void RegisterSubject(const std::string& name, const std::string& path) {
       ->Unit(benchmark::kMillisecond);
 }
 
+// A real take's per-frame solve: a `process`ed results folder's subject.json and triangulated
+// markers (markers3d.csv, gap-filled samples left out as `solve` does), the whole take through
+// SolveSequence as `solve --fit markers --smooth off` runs it. Counters: the solving thread's
+// CPU per frame and the iterations (the noisy markers of a real take need more than the
+// synthetic takes above).
+void RegisterResultsFolder(const std::string& dir) {
+  auto s = std::make_shared<Skeleton>(ReadSubject(dir + "/subject.json"));
+  auto frames = std::make_shared<std::vector<FrameObservations>>();
+  const std::string path = dir + "/markers3d.csv";
+  const CsvTable t = ReadCsvFile(path);
+  const int cf = t.Column("frame", path), ct = t.Column("tag", path), cc = t.Column("corner", path);
+  const int cx = t.Column("x", path), cfill = t.Column("filled", path);
+  for (const auto& row : t.rows) {
+    const int f = std::stoi(row[cf]), mi = s->FindMarker(std::stoi(row[ct]));
+    const int corner = std::stoi(row[cc]);
+    if (f < 0 || mi < 0 || corner < 0 || corner > 3 || row[cfill] != "0") continue;
+    while (static_cast<int>(frames->size()) <= f)
+      frames->push_back(FrameObservations{static_cast<int>(frames->size()), {}, {}});
+    const Eigen::Vector3d x(ParseDouble(row[cx], path), ParseDouble(row[cx + 1], path),
+                            ParseDouble(row[cx + 2], path));
+    (*frames)[f].markers.push_back({mi, corner, x, 1.0});
+  }
+  const std::string name = dir.substr(dir.find_last_of('/') + 1);
+  auto run = [s, frames](benchmark::State& st) {
+    auto solver = MakeCeresSolver(*s, IkOptions{});
+    IkSummary summary;
+    double cpu = 0;
+    long runs = 0;
+    for (auto _ : st) {
+      const auto res = SolveSequence(*s, *solver, *frames, &summary);
+      benchmark::DoNotOptimize(res.data());
+      cpu += summary.cpu_seconds;
+      ++runs;
+    }
+    st.counters["ms_per_frame"] = 1000 * cpu / (runs * frames->size());
+    st.counters["iterations"] = summary.mean_iterations;
+    st.counters["solved"] = summary.solved;
+  };
+  benchmark::RegisterBenchmark(("BM_CeresRealTake/" + name).c_str(), run)
+      ->Unit(benchmark::kMillisecond);
+}
+
 }  // namespace
 }  // namespace muybridge::ik
 
@@ -227,6 +272,12 @@ int main(int argc, char** argv) {
   for (const auto& [name, env] : {std::pair<const char*, const char*>{"horse", "MUYBRIDGE_BENCH_HORSE"},
                                   {"human", "MUYBRIDGE_BENCH_HUMAN"}})
     if (const char* path = std::getenv(env)) muybridge::ik::RegisterSubject(name, path);
+  // MUYBRIDGE_BENCH_RESULTS: `process`ed results folders (OUT/<take>), ':'-separated.
+  if (const char* dirs = std::getenv("MUYBRIDGE_BENCH_RESULTS")) {
+    std::stringstream list(dirs);
+    for (std::string dir; std::getline(list, dir, ':');)
+      if (!dir.empty()) muybridge::ik::RegisterResultsFolder(dir);
+  }
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();

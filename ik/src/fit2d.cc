@@ -347,6 +347,7 @@ std::vector<FrameResult> SolveSequence2d(const Skeleton& s, ReprojectionSolver& 
     throw Error("fit2d: " + std::to_string(init->size()) + " initialisation frames for " +
                 std::to_string(frames.size()) + " frames");
   const auto t0 = std::chrono::steady_clock::now();
+  const double cpu0 = internal::ThreadCpuSeconds();
   std::vector<FrameResult> results;
   results.reserve(frames.size());
   Eigen::VectorXd last;
@@ -389,6 +390,7 @@ std::vector<FrameResult> SolveSequence2d(const Skeleton& s, ReprojectionSolver& 
     summary->flagged = summary->frames - solved;
     summary->total_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    summary->cpu_seconds = internal::ThreadCpuSeconds() - cpu0;
     summary->mean_iterations =
         frames.empty() ? 0.0 : static_cast<double>(iterations) / frames.size();
     summary->solver = "ceres-2d";

@@ -233,6 +233,7 @@ std::vector<FrameResult> SmoothSequence(const Skeleton& s, const IkOptions& ik,
                                         const std::vector<FrameResult>& per_frame,
                                         IkSummary* summary) {
   const auto t0 = std::chrono::steady_clock::now();
+  const double cpu0 = internal::ThreadCpuSeconds();
   std::string err;
   if (!ik.IsValid(&err) || !options.IsValid(&err)) throw Error("ik smoothing: " + err);
   if (per_frame.size() != frames.size())
@@ -313,6 +314,7 @@ std::vector<FrameResult> SmoothSequence(const Skeleton& s, const IkOptions& ik,
     summary->flagged = n - solved;
     summary->total_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    summary->cpu_seconds = internal::ThreadCpuSeconds() - cpu0;
     summary->mean_iterations = n ? static_cast<double>(total_iterations) / n : 0.0;
     summary->solver = "ceres";
   }

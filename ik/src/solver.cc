@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <set>
 #include <sstream>
 
@@ -56,6 +57,12 @@ std::string IkSummary::BriefReport() const {
 }
 
 namespace internal {
+
+double ThreadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
 
 double GimbalDistance(const std::string& order, double middle) {
   return order[0] == order[2] ? std::abs(std::sin(middle)) : std::abs(std::cos(middle));
@@ -470,6 +477,7 @@ std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
                                        const std::vector<FrameObservations>& frames,
                                        IkSummary* summary) {
   const auto t0 = std::chrono::steady_clock::now();
+  const double cpu0 = internal::ThreadCpuSeconds();
   std::vector<FrameResult> results;
   results.reserve(frames.size());
   Eigen::VectorXd last;
@@ -508,6 +516,7 @@ std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
     summary->flagged = summary->frames - solved;
     summary->total_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    summary->cpu_seconds = internal::ThreadCpuSeconds() - cpu0;
     summary->mean_iterations =
         frames.empty() ? 0.0 : static_cast<double>(iterations) / frames.size();
     summary->solver = solver.Name();

@@ -670,11 +670,12 @@ CeresPoseSolver::CeresPoseSolver(const Skeleton& s, const IkOptions& o, bool aut
   tags_.resize(s.markers.size());
   seen_.resize(s.markers.size());
 
-  // Dense normal equations: with the projected line search off (below), DENSE_NORMAL_CHOLESKY
-  // took 0.91× the CPU of SPARSE_NORMAL_CHOLESKY (Eigen) for the horse (36 tangent DOFs, 77
-  // tags) and 0.88× for the human (48, 73) in ik_bench's whole takes, and dense was already
-  // the faster for the 4-joint leg.
-  solver_options_.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+  // Sparse normal equations (a tag's rows touch only its chain's columns): the same iterates
+  // as DENSE_NORMAL_CHOLESKY for 0.82x (human-walk 10 % off, 48 tangent DOFs) and 0.93x
+  // (standard horse take) the thread CPU on real takes' markers (ik_bench BM_CeresRealTake),
+  // 0.77x and 0.87x on the synthetic whole takes (BM_CeresSequence/human, /horse); the leg's
+  // were within noise. (Measured with the projected line search off, as below.)
+  solver_options_.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
   solver_options_.max_num_iterations = opt_.max_iterations;
   solver_options_.num_threads = opt_.num_threads;
   solver_options_.logging_type = ceres::SILENT;
@@ -836,17 +837,19 @@ FrameResult CeresPoseSolver::Solve(const FrameObservations& obs, const Eigen::Ve
       for (int k = 0; k < 3; ++k)
         hints_[3 * ji + k] = hint[s_.dof_offset(static_cast<int>(ji)) + k];
   UpdateMarkerBlocks(obs);
-  // The rays join once the markers have placed the pose: a ray leaves its depth free, so
-  // fitted from far away (a subject entering the views, the first frame) single views can
-  // pull a limb into a wrong pose that fits them.
-  const bool with_rays = !obs.rays.empty();
-  UpdateRayBlocks(FrameObservations{});
-
   // Far from the observations every residual sits in the Cauchy loss's flat tail, where
   // Levenberg-Marquardt crawls and falls into poor minima: then first solve, loosely, with
   // the scale halving from half the warm start's median corner distance (a whole wrong tag
   // does not move the median) down to 2·robust_scale_m, then at robust_scale_m.
   const double median = MedianDistance(s_, initial, obs);
+  // The rays join once the markers have placed the pose: a ray leaves its depth free, so
+  // fitted from far away (a subject entering the views, the first frame) single views can
+  // pull a limb into a wrong pose that fits them. A warm start whose median corner is within
+  // robust_scale_m is placed already, and is solved once with its rays (one solve instead of
+  // two: 0.6x the iterations of the human-walk take's hybrid solve).
+  const bool with_rays = !obs.rays.empty();
+  const bool rays_first = with_rays && median <= opt_.robust_scale_m;
+  UpdateRayBlocks(rays_first ? obs : FrameObservations{});
   ceres::Solver::Summary summary;
   r.iterations = 0;
   if (median > 3 * opt_.robust_scale_m) {
@@ -857,7 +860,7 @@ FrameResult CeresPoseSolver::Solve(const FrameObservations& obs, const Eigen::Ve
     SetLossScale(opt_.robust_scale_m);
   }
   r.iterations += bounds_.Solve(problem_.get(), solver_options_, &summary);
-  if (with_rays) {
+  if (with_rays && !rays_first) {
     UpdateRayBlocks(obs);
     r.iterations += bounds_.Solve(problem_.get(), solver_options_, &summary);
   }

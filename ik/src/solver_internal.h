@@ -20,6 +20,9 @@
 
 namespace muybridge::ik::internal {
 
+// The calling thread's CPU time, seconds (CLOCK_THREAD_CPUTIME_ID; IkSummary::cpu_seconds).
+double ThreadCpuSeconds();
+
 inline int AxisIndex(char c) { return c == 'x' ? 0 : c == 'y' ? 1 : 2; }
 
 // Size of a joint's parameter block in the Ceres problem: the free root's rotation and a

@@ -7,8 +7,10 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <random>
+#include <thread>
 
 #include "leg_fixture.h"
 #include "muybridge/capture/io.h"
@@ -649,6 +651,29 @@ TEST(CeresIk, ThroughTheRestPoseOnACardanHip) {
     ASSERT_FALSE(res[f].flagged) << res[f].flag_reason;
     EXPECT_LT(MaxAngleError(res[f].pose, truth[f]), 1e-4) << "frame " << f;
   }
+}
+
+// IkSummary::cpu_seconds (the report's ms_per_frame) is the solving thread's CPU time: a
+// thread spinning beside the solve is not counted, so it stays within the wall clock (1 ms
+// and 2 % of slack), where the process's CPU time would be about twice it on two cores.
+TEST(CeresIk, SummaryCpuSecondsAreTheSolvingThreadsOnly) {
+  const Skeleton s = MakeLeg();
+  const auto truth = GaitPoses(s, 60);
+  std::vector<FrameObservations> frames;
+  for (int f = 0; f < 60; ++f) frames.push_back(Synthesize(s, truth[f], f));
+  auto solver = MakeCeresSolver(s, IkOptions{});
+  std::atomic<bool> stop{false};
+  std::thread spin([&stop] {
+    volatile double x = 0;
+    while (!stop.load()) x = x + 1;
+  });
+  IkSummary summary;
+  SolveSequence(s, *solver, frames, &summary);
+  stop = true;
+  spin.join();
+  EXPECT_EQ(summary.solved, 60);
+  EXPECT_GT(summary.cpu_seconds, 0);
+  EXPECT_LE(summary.cpu_seconds, 1.02 * summary.total_seconds + 1e-3);
 }
 
 TEST(CeresIk, ThroughTheSingularRestPoseOfAZxzHip) {

@@ -17,8 +17,8 @@
 // tag with all 4 corners observed has its 12 residuals compressed exactly to 9 (the same
 // cost, gradient and Gauss-Newton matrix; its loss shifted by the constant remainder): the
 // same poses for about 0.8× the CPU.
-// Dense normal equations for every size (with the projected line search off they were
-// faster than Eigen's sparse ones for the horse and the human too).
+// Sparse normal equations (a tag's rows touch only its chain's columns: 0.82x the CPU of
+// dense ones for the human on a real take, 0.93x for the horse, the same iterates).
 // Hinge/saddle angles that reach a bound are held there and released when the gradient
 // points back inside (an active set: Ceres' projected steps stall on an active bound), and
 // from a far warm start the Cauchy scale is graduated down from the median corner distance.
@@ -81,7 +81,7 @@ struct IkOptions {
   // A frame is flagged when its RMS marker residual exceeds this (metres).
   double flag_rms_m = 0.02;
   // Threads Ceres may use inside one frame's solve (1: single-threaded, as the report's
-  // ms_per_frame is measured).
+  // ms_per_frame, the solving thread's CPU time per frame, is measured).
   int num_threads = 1;
 
   bool IsValid(std::string* error) const;
@@ -108,6 +108,9 @@ struct IkSummary {
   int solved = 0;
   int flagged = 0;
   double total_seconds = 0;    // wall clock of the whole solve
+  // The solving thread's CPU time (CLOCK_THREAD_CPUTIME_ID) over the whole solve: what the
+  // report's ms_per_frame is made of, so that other processes' load does not decide it.
+  double cpu_seconds = 0;
   double mean_iterations = 0;  // over all frames (a frame flagged before solving counts 0)
   std::string solver;          // "ceres" or "gradient-descent"
   std::string BriefReport() const;
