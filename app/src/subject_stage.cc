@@ -101,6 +101,7 @@ json SubjectCalibrationReport(const ik::Skeleton& templ, const ik::Skeleton& fou
     if (ji < summary.length_sigma.size()) {
       e["sigma_pct"] = 100 * summary.length_sigma[ji];
       e["observable"] = summary.length_observable[ji] != 0;
+      if (ji < summary.length_prior_share.size()) e["prior_share"] = summary.length_prior_share[ji];
     }
     if (ji < summary.length_group.size() && summary.length_group[ji] >= 0 &&
         summary.length_group[ji] != static_cast<int>(ji))

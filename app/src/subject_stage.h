@@ -42,10 +42,11 @@ ik::Skeleton EstimateSubject(const ik::Skeleton& templ,
 
 // {"frames_used", "iterations", "cost_before", "cost_after", "joints": {name: {"scale",
 // "template_m", "found_m", "sigma_pct" (the scale's standard deviation), "observable" (the
-// data, not the prior, decided it), "shares_scale_of" (the joint whose scale group it is in,
-// when not itself), "truth_m", "error_pct"}}, "max_length_error_pct",
-// "marker_rmse_mm" (found vs truth marker positions), "template_marker_rmse_mm"}; the truth
-// keys only when `truth` is given and has the same joints and tags.
+// data, not the priors, decided it), "prior_share" (the priors' share of its variance, 0-1),
+// "shares_scale_of" (the joint whose scale group it is in, when not itself), "truth_m",
+// "error_pct"}}, "max_length_error_pct", "marker_rmse_mm" (found vs truth marker positions),
+// "template_marker_rmse_mm"}; the truth keys only when `truth` is given and has the same
+// joints and tags.
 nlohmann::json SubjectCalibrationReport(const ik::Skeleton& templ, const ik::Skeleton& found,
                                         const ik::SubjectCalibrationSummary& summary,
                                         const ik::Skeleton* truth);

@@ -100,6 +100,18 @@ struct PositionPrior {
   }
 };
 
+// The position prior of a marker whose template position scales with its segment:
+// weight·(p − s·p0), over [p (3), s (1)].
+struct ScaledPositionPrior {
+  Eigen::Vector3d p0;
+  double weight;
+  template <typename T>
+  bool operator()(const T* p, const T* s, T* r) const {
+    for (int a = 0; a < 3; ++a) r[a] = weight * (p[a] - s[0] * p0[a]);
+    return true;
+  }
+};
+
 }  // namespace
 
 ceres::CostFunction* NewCalibrationCornerCost(std::vector<ChainLink> chain,
@@ -341,15 +353,29 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
   }
   for (size_t ji = 0; ji < s.joints.size(); ++ji)
     if (group[ji] >= 0) estimated[ji] = estimated[group[ji]];
+  // Per marker, the scale group its prior scales with (-1: none; scale_marker_prior).
+  std::vector<int> marker_scale(s.markers.size(), -1);
+  if (options.scale_marker_prior && options.share_segment_scale)
+    for (size_t ji = 0; ji < s.joints.size(); ++ji)
+      if (s.joints[ji].parent >= 0 && estimated[ji])
+        for (size_t mi = 0; mi < s.markers.size(); ++mi)
+          if (s.markers[mi].segment == s.joints[ji].parent) marker_scale[mi] = group[ji];
   for (size_t mi = 0; mi < s.markers.size(); ++mi) {
     if (!marker_seen[mi]) continue;
     double* p = positions[mi].data();
     double* q = rotations[mi].data();
     problem.SetManifold(q, new ceres::EigenQuaternionManifold);
-    if (options.marker_position_prior_weight > 0)
+    if (options.marker_position_prior_weight > 0 && marker_scale[mi] >= 0) {
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<internal::ScaledPositionPrior, 3, 3, 1>(
+              new internal::ScaledPositionPrior{s.markers[mi].position,
+                                                options.marker_position_prior_weight}),
+          nullptr, p, &scales[marker_scale[mi]]);
+    } else if (options.marker_position_prior_weight > 0) {
       problem.AddResidualBlock(internal::NewPositionPriorCost(s.markers[mi].position,
                                                               options.marker_position_prior_weight),
                                nullptr, p);
+    }
     if (!options.estimate_marker_rotation) {
       problem.SetParameterBlockConstant(q);
     } else if (options.marker_rotation_prior_weight > 0) {
@@ -379,14 +405,27 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
   if (cs.termination_type == ceres::FAILURE)
     throw Error("subject calibration: Ceres failed: " + cs.message);
 
-  // Standard deviations of the estimated scales, and whether the data decided them.
-  std::vector<double> sigma(s.joints.size(), 0.0);
+  // Standard deviations of the estimated scales, and how much of each the priors decided.
+  // With C the covariance (inverse Gauss-Newton Hessian) and P the priors' part of the Hessian,
+  // the priors' share of a scale's variance is (C P C)_gg / C_gg: the length priors of every
+  // group and the position priors of every marker count, since a scale that trades against
+  // marker positions (a joint that barely moves) is decided by the markers' priors.
+  std::vector<double> sigma(s.joints.size(), 0.0), share(s.joints.size(), 1.0);
   std::vector<char> observable(s.joints.size(), 0);
   if (options.estimate_uncertainty) {
-    std::vector<std::pair<const double*, const double*>> pairs;
+    std::vector<int> reps;
     for (size_t g = 0; g < s.joints.size(); ++g)
-      if (estimated[g] && group[g] == static_cast<int>(g))
-        pairs.emplace_back(&scales[g], &scales[g]);
+      if (estimated[g] && group[g] == static_cast<int>(g)) reps.push_back(static_cast<int>(g));
+    std::vector<int> prior_markers;
+    if (options.marker_position_prior_weight > 0)
+      for (size_t mi = 0; mi < s.markers.size(); ++mi)
+        if (marker_seen[mi]) prior_markers.push_back(static_cast<int>(mi));
+    std::vector<std::pair<const double*, const double*>> pairs;
+    for (size_t a = 0; a < reps.size(); ++a) {
+      for (size_t b = a; b < reps.size(); ++b)
+        pairs.emplace_back(&scales[reps[a]], &scales[reps[b]]);
+      for (int mi : prior_markers) pairs.emplace_back(&scales[reps[a]], positions[mi].data());
+    }
     ceres::Covariance::Options co;
     co.num_threads = options.num_threads;
     co.algorithm_type = ceres::SPARSE_QR;
@@ -398,16 +437,35 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
     const double dof = std::max(1, cs.num_residuals_reduced - cs.num_effective_parameters_reduced);
     const double variance = 2 * cs.final_cost / dof;  // of one residual
     if (!pairs.empty() && covariance.Compute(pairs, &problem)) {
-      for (size_t g = 0; g < s.joints.size(); ++g) {
-        if (!estimated[g] || group[g] != static_cast<int>(g)) continue;
+      const double wp2 = std::pow(options.marker_position_prior_weight, 2);
+      for (int g : reps) {
         double c = 0;
         covariance.GetCovarianceBlock(&scales[g], &scales[g], &c);
-        sigma[g] = std::sqrt(std::max(c, 0.0) * variance);
-        // The prior alone would give 1 / prior_weight (in residual units).
-        observable[g] = std::sqrt(std::max(c, 0.0)) * prior_weight[g] < options.observable_ratio;
+        if (!(c > 0)) continue;
+        sigma[g] = std::sqrt(c * variance);
+        double from_priors = 0;
+        for (int h : reps) {
+          double cgh = 0;
+          covariance.GetCovarianceBlock(&scales[g], &scales[h], &cgh);
+          from_priors += std::pow(prior_weight[h] * cgh, 2);
+        }
+        for (int mi : prior_markers) {  // the prior's Jacobian: [I, −p0] on [p, s]
+          Eigen::Vector3d cgp;
+          covariance.GetCovarianceBlock(&scales[g], positions[mi].data(), cgp.data());
+          if (marker_scale[mi] >= 0) {
+            double cgs = 0;
+            covariance.GetCovarianceBlock(&scales[g], &scales[marker_scale[mi]], &cgs);
+            cgp -= cgs * s.markers[mi].position;
+          }
+          from_priors += wp2 * cgp.squaredNorm();
+        }
+        share[g] = std::min(1.0, from_priors / c);
+        observable[g] = share[g] < options.observable_ratio * options.observable_ratio;
       }
       for (size_t ji = 0; ji < s.joints.size(); ++ji)
-        if (group[ji] >= 0) sigma[ji] = sigma[group[ji]], observable[ji] = observable[group[ji]];
+        if (group[ji] >= 0)
+          sigma[ji] = sigma[group[ji]], share[ji] = share[group[ji]],
+          observable[ji] = observable[group[ji]];
     }
   }
 
@@ -432,6 +490,7 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
     summary->length_group = group;
     summary->length_sigma = sigma;
     summary->length_observable = observable;
+    summary->length_prior_share = share;
     for (size_t ji = 0; ji < s.joints.size(); ++ji)
       if (estimated[ji]) summary->length_scale[ji] = scales[group[ji]];
     summary->marker_shift_m.assign(s.markers.size(), 0.0);

@@ -150,24 +150,38 @@ TEST(SubjectCalibration, ExactTemplateStaysPut) {
         << "marker " << m;
 }
 
-// An ankle that never moves leaves the shank's length (the ankle's centre) to the prior: the
-// calibration says so, and the thigh (the knee moves) stays observable.
-TEST(SubjectCalibration, FlagsALengthThatThePosesDoNotDetermine) {
-  const Skeleton templ = MakeLeg();
+// The template with the thigh 8 % longer and the shank 7 % shorter.
+Skeleton ThighLongShankShort(const Skeleton& templ) {
   Skeleton truth = templ;
   truth.joints[2].offset *= 1.08;
   truth.joints[3].offset *= 0.93;
+  return truth;
+}
+
+// 40 random poses of `truth` (seed 21) with the ankle at 10° ± `ankle_range` (uniform), every
+// corner observed with 1 mm noise.
+Take AnkleTake(const Skeleton& truth, double ankle_range) {
   std::mt19937 rng(21);
+  std::uniform_real_distribution<double> u(-1, 1);
   Take take;
-  const int ankle = templ.dof_offset(3);
+  const int ankle = truth.dof_offset(3);
   for (int f = 0; f < 40; ++f) {
     Eigen::VectorXd q = RandomPose(truth, &rng, Deg(10));
-    q[ankle] = Deg(10);
+    q[ankle] = Deg(10) + (ankle_range > 0 ? ankle_range * u(rng) : 0.0);
     FrameObservations obs = Synthesize(truth, q, f);
     testing::AddNoise(&obs, 0.001, &rng);
     take.frames.push_back(obs);
     take.truth.push_back(q);
   }
+  return take;
+}
+
+// An ankle that never moves leaves the shank's length (the ankle's centre) to the prior: the
+// calibration says so, and the thigh (the knee moves) stays observable.
+TEST(SubjectCalibration, FlagsALengthThatThePosesDoNotDetermine) {
+  const Skeleton templ = MakeLeg();
+  const Skeleton truth = ThighLongShankShort(templ);
+  const Take take = AnkleTake(truth, 0);
   SubjectCalibrationOptions o;
   SubjectCalibrationSummary sum;
   const Skeleton found = CalibrateSubject(templ, take.frames, TemplatePoses(templ, take), o, &sum);
@@ -176,6 +190,31 @@ TEST(SubjectCalibration, FlagsALengthThatThePosesDoNotDetermine) {
   EXPECT_LT(LengthError(found, truth, 2), 0.01);
   EXPECT_FALSE(sum.length_observable[3]);
   EXPECT_GT(sum.length_sigma[3], 3 * sum.length_sigma[2]);
+}
+
+// An ankle that moves ±8° leaves the shank's length (the ankle's centre along the shank)
+// trading against the foot tags' positions: their priors decide most of it. The prior share
+// counts the marker priors (the length prior alone gave 0.46 of the prior's deviation, under
+// observable_ratio 0.5, and called it observable); moving the template's foot tags 1 cm
+// along the shank moves the found length by 4 mm (measured), so the priors did decide it.
+TEST(SubjectCalibration, CountsTheMarkerPriorsInTheObservability) {
+  const Skeleton templ = MakeLeg();
+  const Take take = AnkleTake(ThighLongShankShort(templ), Deg(8));
+  SubjectCalibrationOptions o;
+  SubjectCalibrationSummary sum;
+  const Skeleton found = CalibrateSubject(templ, take.frames, TemplatePoses(templ, take), o, &sum);
+  ASSERT_EQ(sum.length_prior_share.size(), templ.joints.size());
+  EXPECT_FALSE(sum.length_observable[3]);
+  EXPECT_GT(sum.length_prior_share[3], 0.5);  // measured 0.62
+  EXPECT_TRUE(sum.length_observable[2]);      // the knee moves over its range
+  EXPECT_LT(sum.length_prior_share[2], 0.1);  // measured 0.02
+  Skeleton moved = templ;
+  for (Marker& m : moved.markers)
+    if (m.segment == 3) m.position.y() -= 0.01;
+  const Skeleton found_moved =
+      CalibrateSubject(moved, take.frames, TemplatePoses(moved, take), o, &sum);
+  EXPECT_GT(found.joints[3].offset.norm() - found_moved.joints[3].offset.norm(), 0.003);
+  EXPECT_LT(std::abs(found.joints[2].offset.norm() - found_moved.joints[2].offset.norm()), 0.001);
 }
 
 // Offsets that leave one segment share its scale (share_segment_scale): a chain whose

@@ -29,10 +29,14 @@
 // (exactly so on a terminal segment about its joint's axes): estimating tag rotations turns
 // that gauge into joint-angle bias (15.7° on the horse's hind hoof), so they are held at the
 // template by default. Offsets of joints with no tag on or below them are not observable:
-// kept at 1. Each estimated scale gets a standard deviation from the covariance of the
-// solution (ceres::Covariance, residual variance from the final cost); a scale whose
-// deviation is less than observable_ratio of its prior's alone is "observable", the others
-// were decided by the prior.
+// kept at 1. Each estimated scale gets a standard deviation from the covariance C of the
+// solution (ceres::Covariance, residual variance from the final cost) and the priors' share
+// of its variance, (C P C)_gg / C_gg with P the priors' part of the Gauss-Newton Hessian: the
+// length priors of all groups and the position priors of all markers count, since a length
+// whose joint barely moves trades against the positions of the markers beyond it, and then
+// those markers' priors decide it. A scale whose prior share is under observable_ratio² is
+// "observable" (the data decided it); the others were decided by the priors. (The rotation
+// priors of estimate_marker_rotation are not counted.)
 #pragma once
 
 #include <Eigen/Core>
@@ -45,8 +49,8 @@
 namespace muybridge::ik {
 
 struct SubjectCalibrationOptions {
-  int frames = 30;          // frames used (fewer when the take has fewer usable ones)
-  int min_markers = 4;      // a frame is a candidate with at least this many distinct tags
+  int frames = 30;      // frames used (fewer when the take has fewer usable ones)
+  int min_markers = 4;  // a frame is a candidate with at least this many distinct tags
   double robust_scale_m = 0.01;
   // Prior weights, relative to one corner residual (metres): per metre of length change, per
   // metre of marker displacement, per radian of marker rotation.
@@ -55,13 +59,19 @@ struct SubjectCalibrationOptions {
   double marker_rotation_prior_weight = 0.01;
   bool estimate_marker_rotation = false;  // the gauge above
   bool share_segment_scale = true;
-  bool mirror_symmetric = false;
+  // A left segment shares its scale with its right mirror (default since the synthetic
+  // ground fix: horse 10 % off 0.336° -> 0.329°, human 0.758° -> 0.723°, demo 0.151° -> 0.148°).
+  bool mirror_symmetric = true;
+  // With share_segment_scale: a marker's position prior is centred on its template position
+  // times its segment's scale (the segment's length grows, its markers move out with it, as
+  // OpenSim's Scale tool moves them) instead of on the template position.
+  bool scale_marker_prior = false;
   double min_scale = 0.6, max_scale = 1.6;  // bounds of every length scale
   // A scale group whose offsets are all shorter than this (metres) keeps the template's
   // length (alone, the horse's 5 cm trunk->thorax offset ran to max_scale, 47 % off).
   double min_length_m = 0.1;
   bool estimate_uncertainty = true;  // length_sigma, length_observable
-  double observable_ratio = 0.5;
+  double observable_ratio = 0.5;     // observable: priors' share of the variance < ratio²
   int max_iterations = 100;
   int num_threads = 1;
   bool IsValid(std::string* error) const;
@@ -70,16 +80,18 @@ struct SubjectCalibrationOptions {
 struct SubjectCalibrationSummary {
   int iterations = 0;
   double initial_cost = 0, final_cost = 0;
-  std::vector<int> frames_used;      // frame numbers (FrameObservations::frame)
-  std::vector<double> length_scale;  // per joint: found scale of its offset (1: root, fixed)
+  std::vector<int> frames_used;        // frame numbers (FrameObservations::frame)
+  std::vector<double> length_scale;    // per joint: found scale of its offset (1: root, fixed)
   std::vector<char> length_estimated;  // per joint: 1 when its scale was a free unknown
   std::vector<int> length_group;       // per joint: the joint whose scale it shares (-1: none)
   // Per joint with an estimated scale: the scale's standard deviation (fraction; 0 when not
-  // computed) and whether the data (not the prior) decided it.
+  // computed), whether the data (not the priors) decided it, and the priors' share (1 when
+  // not computed).
   std::vector<double> length_sigma;
   std::vector<char> length_observable;
-  std::vector<double> marker_shift_m;  // per marker: |p_found − p_template|
-  std::string message;                 // Ceres' termination message
+  std::vector<double> length_prior_share;  // per joint: the priors' share of its variance (0-1)
+  std::vector<double> marker_shift_m;      // per marker: |p_found − p_template|
+  std::string message;                     // Ceres' termination message
   std::string BriefReport() const;
 };
 
