@@ -147,6 +147,34 @@ TEST_F(EndToEnd, EveryStageWroteItsFiles) {
   EXPECT_EQ(motion.rfind("frame,time,pelvis.tx,pelvis.ty,pelvis.tz,", 0), 0u);
 }
 
+// process looks for the tags the solved skeleton places in views tracking missed, after the
+// solve (stages/model_guided.json), and every view in tracks2d.csv is written once: five
+// rows (corners 0-3 and the centre) of one source.
+TEST_F(EndToEnd, ProcessRanModelGuidedDetection) {
+  const json rec = ReadJson(Results() / "stages" / "model_guided.json");
+  EXPECT_GT(rec["predicted_views"].get<long>(), 0);
+  EXPECT_GE(rec["requests"].get<long>(), rec["found"].get<long>());
+  EXPECT_GE(rec["found"].get<long>(), 0);
+  std::istringstream csv(Slurp(Results() / "tracks2d.csv"));
+  std::string line;
+  std::getline(csv, line);
+  ASSERT_EQ(line.rfind("frame,camera,tag,corner,u,v,", 0), 0u) << line;
+  std::map<std::string, int> rows;  // frame,camera,tag -> rows
+  while (std::getline(csv, line)) {
+    std::size_t cut = 0;
+    for (int i = 0; i < 3; ++i) cut = line.find(',', cut) + 1;
+    ++rows[line.substr(0, cut)];
+  }
+  ASSERT_FALSE(rows.empty());
+  for (const auto& [view, n] : rows) EXPECT_EQ(n, 5) << view;
+  // Its time is in the report's total (the search, and the first pass the second replaced).
+  const json t = ReadJson(Results() / "report.json")["timing_s"];
+  ASSERT_TRUE(t.contains("model_guided")) << t.dump();
+  EXPECT_GE(t["model_guided"].get<double>(), rec["detect_wall_s"].get<double>() - 1e-9);
+  EXPECT_GE(t["total"].get<double>(), t["track_wall"].get<double>() + t["ik"].get<double>() +
+                                          t["model_guided"].get<double>() - 1e-6);
+}
+
 TEST_F(EndToEnd, StagesRunOneByOneAndGradientDescentBaseline) {
   const fs::path dir = kRoot / "stages";
   std::error_code ec;

@@ -76,6 +76,26 @@ bool TriangulateStageOptions::IsValid(std::string* error) const {
   return true;
 }
 
+namespace {
+// The tracker's options for a take: its tag family and subject's ids, the stage's settings.
+tracking::TrackOptions TrackerOptions(const TakeInfo& take, const ik::Skeleton& subject,
+                                      const TrackStageOptions& options) {
+  tracking::TrackOptions topt;
+  topt.threads = options.threads;
+  topt.detector.family = take.tag_family;
+  topt.detector.quad_decimate = options.quad_decimate;
+  topt.detector.linearize_srgb = options.transfer == "srgb";
+  // Corners from edges fitted in linear light, and the geometry checks, whichever way tags
+  // are found: the full-frame option changes only the search.
+  topt.detector.fit_edges_linear = true;
+  topt.filter.enabled = true;
+  topt.temporal = !options.full_frame;
+  topt.temporal_options.full_frame_every = options.full_frame_every;
+  for (const auto& m : subject.markers) topt.accept_ids.insert(m.tag_id);
+  return topt;
+}
+}  // namespace
+
 void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOptions& options,
               const fs::path& cameras_json) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -109,18 +129,7 @@ void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOpt
                                   std::to_string(rig.cameras[ci].height));
   }
 
-  tracking::TrackOptions topt;
-  topt.threads = options.threads;
-  topt.detector.family = take.tag_family;
-  topt.detector.quad_decimate = options.quad_decimate;
-  topt.detector.linearize_srgb = options.transfer == "srgb";
-  // Corners from edges fitted in linear light, and the geometry checks, whichever way tags
-  // are found: the full-frame option changes only the search.
-  topt.detector.fit_edges_linear = true;
-  topt.filter.enabled = true;
-  topt.temporal = !options.full_frame;
-  topt.temporal_options.full_frame_every = options.full_frame_every;
-  for (const auto& m : subject.markers) topt.accept_ids.insert(m.tag_id);
+  const tracking::TrackOptions topt = TrackerOptions(take, subject, options);
   if (!topt.IsValid(&err)) throw Error("track: " + err);
   tracking::TrackSummary summary;
   auto obs = tracking::TrackTake(video_dir, take.cameras, topt, &summary);
@@ -402,6 +411,72 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
        {"subject_s", subject_s},
        {"smooth", options.smooth},
        {"threads", 1}});
+}
+
+long RunModelGuided(const fs::path& dir, int threads) {
+  RequireResultsFolder(dir);
+  const auto t0 = std::chrono::steady_clock::now();
+  const TakeInfo take = ReadTakeInfo(dir / "inputs");
+  const Rig rig = ReadRig(dir / "inputs" / "cameras.json");
+  const ik::Skeleton subject = ik::ReadSubject(SolvedSubjectPath(dir));
+  const ik::Motion motion = ik::ReadMotionCsv(dir / "motion.csv", subject);
+  const json track_rec = ReadStageRecord(dir, "track");
+  if (track_rec.is_null()) throw Error(dir / "stages" / "track.json", "not found");
+  if (track_rec.value("mode", "") == "full-frame") return 0;  // no guided detection asked
+  // The tracker as `track` ran it (the ids: the template's, as there).
+  TrackStageOptions so;
+  so.threads = threads;
+  so.transfer = track_rec.value("transfer", so.transfer);
+  const tracking::TrackOptions topt =
+      TrackerOptions(take, ik::ReadSubject(dir / "inputs" / "subject.json"), so);
+  std::string err;
+  if (!topt.IsValid(&err)) throw Error("model-guided detection: " + err);
+  // Every tag's corners in every solved frame.
+  tracking::PredictedTags tags;
+  for (size_t i = 0; i < motion.frames.size(); ++i) {
+    const auto corners =
+        ik::MarkerCornersInWorld(subject, ik::ComputeWorldFrames(subject, motion.poses[i]));
+    for (size_t m = 0; m < subject.markers.size(); ++m)
+      tags[{motion.frames[i], subject.markers[m].tag_id}] = corners[m];
+  }
+  const tracking::GuidedOptions gopt;
+  const auto views = tracking::ProjectPredictedTags(rig, take.cameras, tags, gopt);
+  const json source = ReadSource(dir);
+  const fs::path video_dir = fs::path(source.at("take").get<std::string>()) / "video";
+  const auto obs = tracking::ReadTracks2dCsv(dir / "tracks2d.csv");
+  tracking::GuidedSummary summary;
+  const auto found = tracking::DetectAtPredictedViews(
+      video_dir, take.cameras, obs, views, tracking::ReadFrameOffsets(dir / "offsets.json"), topt,
+      gopt, &summary);
+  if (summary.predicted_found > 0) tracking::WriteTracks2dCsv(dir / "tracks2d.csv", found);
+  const double detect_s = Seconds(t0);
+  double replaced_s = 0;  // the triangulate and solve stages run again, as they ran first
+  if (summary.predicted_found > 0) {
+    // Triangulated and solved again with the views found, as the last solve was.
+    const json solve_rec = ReadStageRecord(dir, "solve");
+    const json tri_rec = ReadStageRecord(dir, "triangulate");
+    for (const json* r : {&solve_rec, &tri_rec})
+      if (r->is_object()) replaced_s += r->value("wall_s", 0.0) + r->value("subject_s", 0.0);
+    SolveStageOptions solve;
+    if (!solve_rec.is_null()) {
+      solve.solver = solve_rec.value("solver", solve.solver);
+      solve.fit = solve_rec.value("fit", solve.fit);
+      solve.subject = solve_rec.value("subject", solve.subject);
+      solve.smooth = solve_rec.value("smooth", solve.smooth);
+    }
+    RunTriangulate(dir);
+    RunSolve(dir, solve);
+  }
+  WriteStageRecord(dir, "model_guided",
+                   {{"predicted_views", static_cast<long>(views.size())},
+                    {"requests", summary.predicted_requests},
+                    {"found", summary.predicted_found},
+                    {"near_border", summary.predicted_near_border},
+                    {"search_cpu_s", summary.predicted_cpu_s},
+                    {"detect_wall_s", detect_s},
+                    {"replaced_pass_s", replaced_s},
+                    {"wall_s", Seconds(t0)}});
+  return summary.predicted_found;
 }
 
 void RunExport(const fs::path& dir, const std::string& format) {

@@ -81,6 +81,15 @@ struct SolveStageOptions {
 // joints3d.csv, ik_residuals.csv, and DIR/subject.json (the subject solved with).
 void RunSolve(const std::filesystem::path& dir, const SolveStageOptions& options);
 
+// Model-guided detection, after `solve`: every tag's corners placed by the solved motion
+// (DIR/motion.csv, the subject solved with) are projected into every camera and looked for
+// in the views tracks2d.csv still misses (tracking::DetectAtPredictedViews, where the tag
+// faces the camera and lies in the image). The views found are added to DIR/tracks2d.csv
+// as `detected`; then, when any was, DIR is triangulated and solved again as the last solve
+// was (stages/solve.json's solver, fit, subject, smooth). Recorded in
+// stages/model_guided.json. Returns the number of views found.
+long RunModelGuided(const std::filesystem::path& dir, int threads);
+
 // The subject the motion was solved with: DIR/subject.json when `solve` wrote one, else
 // DIR/inputs/subject.json.
 std::filesystem::path SolvedSubjectPath(const std::filesystem::path& dir);

@@ -144,6 +144,11 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
             RunSolve(dir, calibrated);
           }
         }
+        // Tags the solved skeleton places in views that tracking missed, looked for there;
+        // triangulated and solved again when any was found.
+        stage = "model-guided detection";
+        say(tag + ": model-guided detection");
+        RunModelGuided(dir, threads_per_take);
         stage = "export";
         say(tag + ": export");
         RunExport(dir, "glb");

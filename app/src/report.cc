@@ -26,26 +26,7 @@ struct Rms {
   json Value(double scale = 1.0) const { return n ? json(std::sqrt(sum2 / n) * scale) : json(nullptr); }
 };
 
-using ViewKey = std::tuple<int, std::string, int>;  // frame, camera, tag
-
-struct TruthProjection {
-  bool visible = false;
-  std::map<int, Eigen::Vector2d> corners;  // corner -> pixel
-};
-
-std::map<ViewKey, TruthProjection> ReadTruthTracks(const fs::path& path) {
-  const CsvTable t = ReadCsvFile(path);
-  const int cf = t.Column("frame", path), cc = t.Column("camera", path), ct = t.Column("tag", path),
-            ck = t.Column("corner", path), cu = t.Column("u", path), cv = t.Column("v", path),
-            cvis = t.Column("visible", path);
-  std::map<ViewKey, TruthProjection> out;
-  for (const auto& r : t.rows) {
-    auto& tp = out[{std::stoi(r[cf]), r[cc], std::stoi(r[ct])}];
-    tp.visible = r[cvis] == "1";
-    tp.corners[std::stoi(r[ck])] = Eigen::Vector2d(ParseDouble(r[cu], path), ParseDouble(r[cv], path));
-  }
-  return out;
-}
+using tracking::ViewKey;
 
 json TrackingFigures(const fs::path& dir, const fs::path& truth, int shift) {
   json j = {{"detection_rate", nullptr}, {"tracked_fraction", nullptr}, {"corner_rmse_px", nullptr}};
@@ -53,7 +34,7 @@ json TrackingFigures(const fs::path& dir, const fs::path& truth, int shift) {
   j["detections"] = static_cast<long>(obs.size());
   std::error_code ec;
   if (truth.empty() || !fs::exists(truth / "tracks2d.csv", ec)) return j;
-  const auto truth_views = ReadTruthTracks(truth / "tracks2d.csv");
+  const auto truth_views = tracking::ReadTruthTracks2d(truth / "tracks2d.csv");
   std::map<ViewKey, std::pair<bool, bool>> seen;  // detected, tracked
   Rms corner;
   for (const auto& o : obs) {
@@ -200,6 +181,15 @@ IkData IkFigures(const fs::path& dir, const fs::path& truth, int shift) {
     const ik::Skeleton templ = ik::ReadSubject(dir / "inputs" / "subject.json");
     double worst = 0, worst_template = 0;
     json per = json::object();
+    // With a calibrated subject, the worst error is also given apart for the lengths the
+    // take decided and for those its priors did (a joint the take hardly moves, or a length
+    // held at the template's: stages/solve.json subject_calibration.joints.*.observable).
+    const json* cal_joints = nullptr;
+    if (rec.is_object() && rec.contains("subject_calibration") &&
+        rec["subject_calibration"].is_object() && rec["subject_calibration"].contains("joints"))
+      cal_joints = &rec["subject_calibration"]["joints"];
+    double worst_observable = 0, worst_unobservable = 0;
+    json unobservable = json::array();
     for (size_t jn = 1; jn < truth_subject.joints.size(); ++jn) {
       const double L = truth_subject.joints[jn].offset.norm();
       if (L < 0.02 || jn >= d.subject.joints.size() || jn >= templ.joints.size()) continue;
@@ -208,8 +198,30 @@ IkData IkFigures(const fs::path& dir, const fs::path& truth, int shift) {
       per[truth_subject.joints[jn].name] = e;
       worst = std::max(worst, e);
       worst_template = std::max(worst_template, et);
+      if (cal_joints) {
+        const std::string& name = truth_subject.joints[jn].name;
+        // A length shares its scale with the joint it is grouped with (a mirror or a sibling).
+        const json* entry = nullptr;
+        if (cal_joints->contains(name)) {
+          entry = &(*cal_joints)[name];
+          const std::string group = entry->value("shares_scale_of", "");
+          if (!group.empty() && cal_joints->contains(group)) entry = &(*cal_joints)[group];
+        }
+        const bool observable = entry && entry->value("observable", false);
+        if (observable) {
+          worst_observable = std::max(worst_observable, e);
+        } else {
+          worst_unobservable = std::max(worst_unobservable, e);
+          unobservable.push_back(name);
+        }
+      }
     }
     j["segment_length_error_max_pct"] = worst;
+    if (cal_joints) {
+      j["segment_length_error_max_pct_observable"] = worst_observable;
+      j["segment_length_error_max_pct_unobservable"] = worst_unobservable;
+      j["unobservable_segments"] = unobservable;
+    }
     j["template_segment_length_error_max_pct"] = worst_template;
     j["per_segment_length_error_pct"] = per;
     j["subject"] = rec.is_object() ? rec.value("subject", "template") : "template";
@@ -358,8 +370,11 @@ json Timing(const fs::path& dir) {
   t["ik_subject"] = get("solve", "subject_s");
   t["ik"] = get("solve", "wall_s") + t["ik_subject"].get<double>();
   t["export"] = get("export", "wall_s");
-  t["total"] = t["track_wall"].get<double>() + t["triangulate"].get<double>() + t["ik"].get<double>() +
-               t["export"].get<double>();
+  // process's model-guided detection: its search, and the first triangulate and solve, whose
+  // records the second pass replaced.
+  t["model_guided"] = get("model_guided", "detect_wall_s") + get("model_guided", "replaced_pass_s");
+  t["total"] = t["track_wall"].get<double>() + t["triangulate"].get<double>() +
+               t["ik"].get<double>() + t["export"].get<double>() + t["model_guided"].get<double>();
   return t;
 }
 

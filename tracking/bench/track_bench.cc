@@ -31,28 +31,6 @@ using namespace muybridge::tracking;
 
 namespace {
 
-using ViewKey = std::tuple<int, std::string, int>;  // frame, camera, tag
-
-struct TruthView {
-  bool visible = false;
-  std::map<int, Eigen::Vector2d> corners;
-};
-
-std::map<ViewKey, TruthView> ReadTruth(const fs::path& path) {
-  const CsvTable t = ReadCsvFile(path);
-  const int cf = t.Column("frame", path), cc = t.Column("camera", path), ct = t.Column("tag", path),
-            ck = t.Column("corner", path), cu = t.Column("u", path), cv = t.Column("v", path),
-            cvis = t.Column("visible", path);
-  std::map<ViewKey, TruthView> out;
-  for (const auto& r : t.rows) {
-    TruthView& v = out[{std::stoi(r[cf]), r[cc], std::stoi(r[ct])}];
-    v.visible = r[cvis] == "1";
-    v.corners[std::stoi(r[ck])] =
-        Eigen::Vector2d(ParseDouble(r[cu], path), ParseDouble(r[cv], path));
-  }
-  return out;
-}
-
 // The report's tracking figures (docs/REPORT.md), and the tracked corners' RMS error.
 struct Figures {
   double detection_rate = 0, tracked_fraction = 0, corner_rmse_px = 0, tracked_rmse_px = 0;
@@ -174,9 +152,13 @@ int main(int argc, char** argv) {
   app.add_option("--subject-scale", topt.subject_scale, "temporal: subject region scale");
   app.add_option("--region-every", topt.region_every,
                  "temporal: the region around the tags followed every N frames (0: never)");
+  app.add_option("--region-max", topt.region_max_fraction,
+                 "temporal: no region pass when the region exceeds this image fraction");
   app.add_option("--subject-grow", topt.subject_grow, "temporal: subject region growth");
   app.add_option("--idle-every", topt.idle_full_frame_every,
                  "temporal: full-frame detection every N frames while no tag is followed");
+  app.add_option("--idle-decimate", topt.idle_full_frame_decimate,
+                 "temporal: idle full-frame passes' quad_decimate (0: as --full-decimate)");
   app.add_option("--region-decimate", topt.region_decimate,
                  "temporal: region passes' quad_decimate (0: the detector's)");
   app.add_option("--flow-levels", topt.flow_levels, "temporal: optical flow pyramid levels");
@@ -333,7 +315,7 @@ int main(int argc, char** argv) {
     std::error_code ec;
     const fs::path truth_tracks = take.truth_dir() / "tracks2d.csv";
     if (fs::exists(truth_tracks, ec)) {
-      const auto truth = ReadTruth(truth_tracks);
+      const auto truth = ReadTruthTracks2d(truth_tracks);
       const std::pair<const char*, const std::vector<Observation2d>*> runs[] = {
           {"full-frame", &full},
           {"full-frame+opts", &full_filtered},

@@ -164,6 +164,28 @@ bool GuidedOptions::IsValid(std::string* error) const {
   return true;
 }
 
+std::vector<PredictedView> ProjectPredictedTags(const Rig& rig,
+                                                const std::vector<std::string>& cameras,
+                                                const PredictedTags& tags,
+                                                const GuidedOptions& options) {
+  std::string error;
+  if (!options.IsValid(&error)) throw Error("projecting predicted tags: " + error);
+  std::vector<PredictedView> views;
+  for (const std::string& name : cameras) {
+    const int i = rig.Find(name);
+    if (i < 0) throw Error("projecting predicted tags: camera '" + name + "' is not in the rig");
+    for (const auto& [key, corners] : tags) {
+      PredictedView v;
+      if (!ProjectTag(rig.cameras[i], corners, options, &v.corners)) continue;
+      v.frame = key.first;
+      v.camera = name;
+      v.tag = key.second;
+      views.push_back(v);
+    }
+  }
+  return views;
+}
+
 std::vector<Observation2d> GuidedDetect(const Rig& rig, const std::filesystem::path& video_dir,
                                         const std::vector<std::string>& cameras,
                                         const std::vector<Observation2d>& obs_in,

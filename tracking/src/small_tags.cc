@@ -117,9 +117,10 @@ class Chaser {
   }
 
   // Looks for `tag` in `grey` near `predicted`; `flow_from` (optional) is an image in which
-  // the tag was detected at `flow_quad`, followed into `grey` first.
+  // the tag was detected at `flow_quad`, followed into `grey` first. `detect`: where its code
+  // does not read there, the detector in a tight crop too.
   bool Search(const cv::Mat& grey, int tag, const Quad& predicted, const cv::Mat* flow_from,
-              const Quad* flow_quad, TagDetection* d, bool* near_border);
+              const Quad* flow_quad, bool detect, TagDetection* d, bool* near_border);
 
   TagQuads seen;  // detected quads of this camera, found ones added
 
@@ -246,7 +247,7 @@ bool Chaser::Detect(const cv::Mat& grey, int tag, const Quad& start, TagDetectio
 }
 
 bool Chaser::Search(const cv::Mat& grey, int tag, const Quad& predicted, const cv::Mat* flow_from,
-                    const Quad* flow_quad, TagDetection* d, bool* near_border) {
+                    const Quad* flow_quad, bool detect, TagDetection* d, bool* near_border) {
   // Only tags whose predicted black square lies in the image and is not tiny.
   for (const cv::Point2d& p : predicted) {
     if (!(p.x >= o_.chase_border_px && p.y >= o_.chase_border_px &&
@@ -270,6 +271,7 @@ bool Chaser::Search(const cv::Mat& grey, int tag, const Quad& predicted, const c
     if (Read(grey, tag, s, d, near_border)) return true;
   }
   *near_border = false;
+  if (!detect) return false;
   for (const Quad& s : starts) {
     if (Detect(grey, tag, s, d, near_border)) return true;
   }
@@ -311,7 +313,7 @@ void ChaseCamera(const std::filesystem::path& video_dir, const std::string& came
       TagDetection d;
       bool near_border = false;
       if (chaser->Search(kept.back().grey, tag, predicted, adjacent ? &previous->grey : nullptr,
-                         adjacent ? &last : nullptr, &d, &near_border)) {
+                         adjacent ? &last : nullptr, true, &d, &near_border)) {
         work->near_border += near_border;
         found(frame, tag, d);
       }
@@ -330,7 +332,7 @@ void ChaseCamera(const std::filesystem::path& video_dir, const std::string& came
         TagDetection d;
         bool near_border = false;
         if (chaser->Search(k.grey, tag, predicted, adjacent ? &kept[i + 1].grey : nullptr,
-                           adjacent ? &later : nullptr, &d, &near_border)) {
+                           adjacent ? &later : nullptr, true, &d, &near_border)) {
           work->near_border += near_border;
           found(k.frame, tag, d);
         }
@@ -343,6 +345,36 @@ void ChaseCamera(const std::filesystem::path& video_dir, const std::string& came
 bool ObservationLess(const Observation2d& a, const Observation2d& b) {
   return std::tie(a.frame, a.camera, a.tag, a.corner) <
          std::tie(b.frame, b.camera, b.tag, b.corner);
+}
+
+struct Totals {
+  long requests = 0, found = 0, near_border = 0;
+  double cpu_s = 0;
+};
+
+// `obs` with the views that `work` (one per camera) found added and those views' other rows
+// (tracked) removed, sorted; the counts summed into `total`.
+std::vector<Observation2d> MergeFound(const std::vector<Observation2d>& obs_in,
+                                      const std::vector<std::string>& cameras,
+                                      const std::vector<ChaseWork>& work, Totals* total) {
+  std::set<std::tuple<std::string, int, int>> found;
+  for (size_t c = 0; c < cameras.size(); ++c) {
+    for (const auto& [f, tag] : work[c].found) found.emplace(cameras[c], f, tag);
+    total->requests += work[c].requests;
+    total->found += work[c].found.size();
+    total->near_border += work[c].near_border;
+    total->cpu_s += work[c].cpu_s;
+  }
+  std::vector<Observation2d> obs = obs_in;
+  obs.erase(
+      std::remove_if(obs.begin(), obs.end(),
+                     [&](const Observation2d& o) {
+                       return o.source != "detected" && found.count({o.camera, o.frame, o.tag}) > 0;
+                     }),
+      obs.end());
+  for (const ChaseWork& w : work) obs.insert(obs.end(), w.rows.begin(), w.rows.end());
+  std::stable_sort(obs.begin(), obs.end(), ObservationLess);
+  return obs;
 }
 
 }  // namespace
@@ -374,29 +406,80 @@ std::vector<Observation2d> ChaseMissingViews(const std::filesystem::path& video_
         const int offset = offsets.count(cameras[i]) ? offsets.at(cameras[i]) : 0;
         ChaseCamera(video_dir, cameras[i], offset, last_frame, options, stop, &chaser, &work[i]);
       });
-  std::set<std::tuple<std::string, int, int>> found;
-  GuidedSummary s;
-  for (size_t c = 0; c < cameras.size(); ++c) {
-    for (const auto& [f, tag] : work[c].found) found.emplace(cameras[c], f, tag);
-    s.chase_requests += work[c].requests;
-    s.chase_found += work[c].found.size();
-    s.chase_near_border += work[c].near_border;
-    s.chase_cpu_s += work[c].cpu_s;
-  }
-  std::vector<Observation2d> obs = obs_in;
-  obs.erase(
-      std::remove_if(obs.begin(), obs.end(),
-                     [&](const Observation2d& o) {
-                       return o.source != "detected" && found.count({o.camera, o.frame, o.tag}) > 0;
-                     }),
-      obs.end());
-  for (const ChaseWork& w : work) obs.insert(obs.end(), w.rows.begin(), w.rows.end());
-  std::stable_sort(obs.begin(), obs.end(), ObservationLess);
+  Totals total;
+  std::vector<Observation2d> obs = MergeFound(obs_in, cameras, work, &total);
   if (summary != nullptr) {
-    summary->chase_requests += s.chase_requests;
-    summary->chase_found += s.chase_found;
-    summary->chase_near_border += s.chase_near_border;
-    summary->chase_cpu_s += s.chase_cpu_s;
+    summary->chase_requests += total.requests;
+    summary->chase_found += total.found;
+    summary->chase_near_border += total.near_border;
+    summary->chase_cpu_s += total.cpu_s;
+  }
+  return obs;
+}
+
+std::vector<Observation2d> DetectAtPredictedViews(
+    const std::filesystem::path& video_dir, const std::vector<std::string>& cameras,
+    const std::vector<Observation2d>& obs_in, const std::vector<PredictedView>& views,
+    const std::map<std::string, int>& offsets, const TrackOptions& track,
+    const GuidedOptions& options, GuidedSummary* summary) {
+  std::string error;
+  if (!options.IsValid(&error)) throw Error("model-guided detection: " + error);
+  if (!track.IsValid(&error)) throw Error("model-guided detection: " + error);
+  std::set<std::tuple<std::string, int, int>> detected;
+  for (const Observation2d& o : obs_in) {
+    if (o.source == "detected") detected.emplace(o.camera, o.frame, o.tag);
+  }
+  // Per camera, the views still missing, by video frame.
+  std::map<std::string, size_t> index;
+  for (size_t i = 0; i < cameras.size(); ++i) index.emplace(cameras[i], i);
+  std::vector<std::vector<const PredictedView*>> wanted(cameras.size());
+  for (const PredictedView& v : views) {
+    auto c = index.find(v.camera);
+    if (c == index.end() || detected.count({v.camera, v.frame, v.tag}) > 0) continue;
+    if (!track.accept_ids.empty() && track.accept_ids.count(v.tag) == 0) continue;
+    const int offset = offsets.count(v.camera) ? offsets.at(v.camera) : 0;
+    if (v.frame - offset < 0) continue;
+    wanted[c->second].push_back(&v);
+  }
+  for (auto& w : wanted) {
+    std::stable_sort(w.begin(), w.end(), [](const PredictedView* a, const PredictedView* b) {
+      return std::tie(a->frame, a->tag) < std::tie(b->frame, b->tag);
+    });
+  }
+  std::vector<ChaseWork> work(cameras.size());
+  internal::ForEachCamera(
+      video_dir, cameras, track.threads, [&](int i, const std::atomic<bool>& stop) {
+        // A camera without video (its rows came from elsewhere) has nothing to search.
+        if (wanted[i].empty() || FindFrameSource(video_dir, cameras[i]).empty()) return;
+        Chaser chaser(cameras[i], track, options, &work[i]);
+        const int offset = offsets.count(cameras[i]) ? offsets.at(cameras[i]) : 0;
+        FrameSource source(video_dir, cameras[i]);
+        cv::Mat grey;
+        int video_frame = -1;
+        for (const PredictedView* v : wanted[i]) {
+          if (stop) return;
+          while (video_frame < v->frame - offset && source.Next(&grey)) ++video_frame;
+          if (video_frame != v->frame - offset) break;  // the video is shorter
+          const double c0 = internal::ThreadCpuSeconds();
+          TagDetection d;
+          bool near_border = false;
+          if (chaser.Search(grey, v->tag, v->corners, nullptr, nullptr, options.predicted_detect,
+                            &d, &near_border)) {
+            work[i].near_border += near_border;
+            internal::AppendTagRows(v->frame, cameras[i], v->tag, d.corners, d.center, "detected",
+                                    d.decision_margin, &work[i].rows);
+            work[i].found.emplace(v->frame, v->tag);
+          }
+          work[i].cpu_s += internal::ThreadCpuSeconds() - c0;
+        }
+      });
+  Totals total;
+  std::vector<Observation2d> obs = MergeFound(obs_in, cameras, work, &total);
+  if (summary != nullptr) {
+    summary->predicted_requests += total.requests;
+    summary->predicted_found += total.found;
+    summary->predicted_near_border += total.near_border;
+    summary->predicted_cpu_s += total.cpu_s;
   }
   return obs;
 }

@@ -102,10 +102,13 @@ class TemporalTracker {
   void Finish();
 
  private:
-  std::map<int, TagDetection> DetectFull(const cv::Mat& grey);
+  // `quad_decimate` > 0: the quads found at that decimation instead of full_frame_decimate.
+  std::map<int, TagDetection> DetectFull(const cv::Mat& grey, double quad_decimate = 0);
   // A full-frame pass, then the region around the tags known or found searched again at
   // subject_scale for tags too small for the full pass.
-  std::map<int, TagDetection> DetectScheduled(const cv::Mat& grey);
+  // `idle`: an idle_full_frame_every pass (first at idle_full_frame_decimate, when set, and
+  // again at full detail when that finds a tag).
+  std::map<int, TagDetection> DetectScheduled(const cv::Mat& grey, bool idle = false);
   // Detects at scale 1 in the box around the wanted tags' crops, grown on each side by
   // subject_grow times its larger side.
   std::map<int, TagDetection> DetectRegion(const cv::Mat& grey, const std::vector<Wanted>& wanted);
@@ -180,18 +183,23 @@ void TemporalTracker::Emit(int frame, int id, const Quad& corners, const cv::Poi
   if (PastFrame* p = Past(frame)) p->emitted.insert(id);
 }
 
-std::map<int, TagDetection> TemporalTracker::DetectFull(const cv::Mat& grey) {
+std::map<int, TagDetection> TemporalTracker::DetectFull(const cv::Mat& grey, double quad_decimate) {
   ++out_->full_frame_passes;
   const double c0 = ThreadCpuSeconds();
   std::map<int, TagDetection> best;
-  KeepBest(detector_.DetectScaled(grey, t_.full_frame_scale, false, t_.full_frame_decimate),
+  KeepBest(detector_.DetectScaled(grey, t_.full_frame_scale, false,
+                                  quad_decimate > 0 ? quad_decimate : t_.full_frame_decimate),
            grey.size(), options_, out_, &best);
   out_->full_frame_s += ThreadCpuSeconds() - c0;
   return best;
 }
 
-std::map<int, TagDetection> TemporalTracker::DetectScheduled(const cv::Mat& grey) {
-  std::map<int, TagDetection> found = DetectFull(grey);
+std::map<int, TagDetection> TemporalTracker::DetectScheduled(const cv::Mat& grey, bool idle) {
+  const bool coarse = idle && t_.idle_full_frame_decimate > 0;
+  std::map<int, TagDetection> found = DetectFull(grey, coarse ? t_.idle_full_frame_decimate : 0.0);
+  // The coarse pass only tells that the subject has come: then the frame at full detail,
+  // for its small tags too.
+  if (coarse && !found.empty()) found = DetectFull(grey);
   if (!(t_.subject_scale > t_.full_frame_scale)) return found;
   std::vector<cv::Point2f> points;
   for (const auto& [id, d] : found) points.insert(points.end(), d.corners.begin(), d.corners.end());
@@ -232,6 +240,11 @@ std::map<int, TagDetection> TemporalTracker::DetectRegion(const cv::Mat& grey,
   for (const Wanted& w : wanted) box = box.empty() ? w.rect : (box | w.rect);
   if (box.empty()) return {};
   const cv::Rect region = SubjectRegion(box, grey.size());
+  const double fraction = t_.region_max_fraction;
+  if (fraction > 0 && fraction < 1 &&
+      static_cast<double>(region.area()) > fraction * static_cast<double>(grey.total())) {
+    return {};
+  }
   ++out_->region_passes;
   return DetectInCrops(grey, {Crop{region, 1.0, false, t_.region_decimate}}, false,
                        &out_->region_s);
@@ -622,15 +635,15 @@ void TemporalTracker::Process(int frame, const cv::Mat& grey) {
   past_.push_back(PastFrame{frame, grey, false, {}});
   const PastFrame* previous = past_.size() >= 2 ? &past_[past_.size() - 2] : nullptr;
 
-  bool full =
-      frame - last_full_ >= t_.full_frame_every || (t_.idle_full_frame_every > 0 && tags_.empty() &&
-                                                    frame - last_full_ >= t_.idle_full_frame_every);
+  const bool scheduled = frame - last_full_ >= t_.full_frame_every;
+  bool full = scheduled || (t_.idle_full_frame_every > 0 && tags_.empty() &&
+                            frame - last_full_ >= t_.idle_full_frame_every);
   std::map<int, TagDetection> found;
   std::map<int, int> found_pass;   // the DetectAround pass that found a tag
   std::map<int, Quad> early_flow;  // flow_before_crops: flowed from the previous frame
   std::set<int> early_flowed;      // the tags flow was run for (passed or not)
   if (full) {
-    found = DetectScheduled(grey);
+    found = DetectScheduled(grey, !scheduled);
   } else {
     std::vector<Wanted> wanted;
     for (const auto& [id, s] : tags_) {

@@ -86,6 +86,21 @@ void WriteTracks2dCsv(const fs::path& path, const std::vector<Observation2d>& ob
   WriteFileAtomic(path, out);
 }
 
+std::map<ViewKey, TruthView> ReadTruthTracks2d(const fs::path& path) {
+  const CsvTable t = ReadCsvFile(path);
+  const int cf = t.Column("frame", path), cc = t.Column("camera", path), ct = t.Column("tag", path),
+            ck = t.Column("corner", path), cu = t.Column("u", path), cv = t.Column("v", path),
+            cvis = t.Column("visible", path);
+  std::map<ViewKey, TruthView> out;
+  for (const auto& r : t.rows) {
+    TruthView& v = out[{ParseInt(r[cf], path), r[cc], ParseInt(r[ct], path)}];
+    v.visible = r[cvis] == "1";
+    v.corners[ParseInt(r[ck], path)] =
+        Eigen::Vector2d(ParseDouble(r[cu], path), ParseDouble(r[cv], path));
+  }
+  return out;
+}
+
 std::vector<Observation2d> ReadTracks2dCsv(const fs::path& path) {
   const CsvTable table = ReadCsvFile(path);
   const int c_frame = table.Column("frame", path), c_camera = table.Column("camera", path),
@@ -187,6 +202,10 @@ bool TemporalOptions::IsValid(std::string* error) const {
   if (region_every < 0) return Fail(error, "temporal.region_every must be >= 0");
   if (idle_full_frame_every < 0) {
     return Fail(error, "temporal.idle_full_frame_every must be >= 0");
+  }
+  if (!(idle_full_frame_decimate == 0 ||
+        (idle_full_frame_decimate >= 1 && idle_full_frame_decimate <= 8))) {
+    return Fail(error, "temporal.idle_full_frame_decimate must be 0 or in [1, 8]");
   }
   if (!(region_decimate == 0 || (region_decimate >= 1 && region_decimate <= 8))) {
     return Fail(error, "temporal.region_decimate must be 0 or in [1, 8]");

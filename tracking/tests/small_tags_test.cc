@@ -1,4 +1,5 @@
-// Chasing missed views (ChaseMissingViews, tracking/src/small_tags.cc).
+// Chasing missed views (ChaseMissingViews, tracking/src/small_tags.cc) and model-guided
+// detection (ProjectPredictedTags, DetectAtPredictedViews).
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -7,6 +8,8 @@
 #include <random>
 #include <string>
 
+#include "muybridge/capture/camera.h"
+#include "muybridge/capture/io.h"
 #include "muybridge/tracking/apriltag.h"
 #include "muybridge/tracking/guided.h"
 #include "muybridge/tracking/tracks.h"
@@ -124,6 +127,106 @@ TEST(ChaseMissingViews, FindsSmallMovingTagAndRefusesOtherIds) {
   }
   EXPECT_EQ(summary.chase_found, 4);
   EXPECT_GE(summary.chase_requests, 5);
+}
+
+PredictedView View(int frame, int tag, const std::array<cv::Point2d, 4>& corners) {
+  PredictedView v;
+  v.frame = frame;
+  v.camera = "cam00";
+  v.tag = tag;
+  v.corners = corners;
+  return v;
+}
+
+// A tag that its camera never detected (so the chase has nothing to go on) is found where a
+// model places it, 1.2 px off (a solved pose's marker error is about 2 mm, under a pixel
+// here), with its corners within 0.3 px of the true ones. Where the model places tag 5 and
+// tag 7 is shown, nothing is taken; a view already detected, a tag not accepted and a
+// prediction outside the image are not searched. The view's tracked rows are replaced.
+TEST(DetectAtPredictedViews, FindsATagNoCameraDetectedNearbyAndRefusesOtherIds) {
+  ChaseDir dir;
+  const int xs[] = {60, 150, 90};
+  for (int f = 0; f < 3; ++f) {
+    const int id = f == 1 ? 7 : 5;
+    cv::imwrite((dir.path() / "cam00" / cv::format("%06d.png", f)).string(),
+                Frame(id, xs[f], 100, f));
+  }
+  // Tag 5 detected in frame 2 only, and only followed (tracked) in frame 0.
+  std::vector<Observation2d> obs = Rows(2, 5, Corners(xs[2], 100));
+  for (Observation2d o : Rows(0, 5, Corners(xs[0] + 3, 100))) {
+    o.source = "tracked";
+    obs.push_back(o);
+  }
+  auto off = [](std::array<cv::Point2d, 4> c, double dx, double dy) {
+    for (cv::Point2d& p : c) p += cv::Point2d(dx, dy);
+    return c;
+  };
+  const std::vector<PredictedView> views = {
+      View(0, 5, off(Corners(xs[0], 100), 1.2, -0.8)),  // found
+      View(1, 5, off(Corners(xs[1], 100), 0.5, 0.5)),   // tag 7 there: refused
+      View(2, 5, Corners(xs[2], 100)),                  // already detected
+      View(0, 9, Corners(200, 20)),                     // id not accepted
+      View(2, 5, off(Corners(0, 100), -10, 0)),         // outside the image
+  };
+  // The chase alone finds nothing: frame 0 is 2 frames from the detection in frame 2, but
+  // tag 7 stands in frame 1 between them, and the tracked corners are 3 px off.
+  GuidedOptions options;
+  for (const Observation2d& o :
+       ChaseMissingViews(dir.path(), {"cam00"}, obs, {}, Track(), options, nullptr)) {
+    EXPECT_FALSE(o.frame == 0 && o.source == "detected") << "the chase found frame 0";
+  }
+  GuidedSummary summary;
+  const std::vector<Observation2d> out =
+      DetectAtPredictedViews(dir.path(), {"cam00"}, obs, views, {}, Track(), options, &summary);
+  std::map<int, std::array<cv::Point2d, 4>> found;
+  for (const Observation2d& o : out) {
+    if (o.tag == 7 || o.tag == 9) ADD_FAILURE() << "tag " << o.tag << " taken";
+    if (o.tag != 5 || o.corner < 0) continue;
+    EXPECT_EQ(o.source, "detected") << "frame " << o.frame;
+    found[o.frame][o.corner] = cv::Point2d(o.u, o.v);
+  }
+  EXPECT_EQ(found.count(1), 0u) << "tag 5 taken where tag 7 is";
+  ASSERT_EQ(found.count(0), 1u) << "frame 0 not found";
+  const auto truth = Corners(xs[0], 100);
+  for (int k = 0; k < 4; ++k) EXPECT_LT(cv::norm(found[0][k] - truth[k]), 0.3) << "corner " << k;
+  EXPECT_EQ(out.size(), 10u);  // frames 0 and 2, five rows each
+  EXPECT_EQ(summary.predicted_requests, 2);
+  EXPECT_EQ(summary.predicted_found, 1);
+}
+
+// A tag facing the camera, inside the image and big enough is kept, at its projection; one
+// turned away, one outside the image and one too small are not.
+TEST(ProjectPredictedTags, KeepsTagsThatFaceTheCameraInsideTheImage) {
+  Rig rig;
+  Camera cam;
+  cam.name = "cam00";
+  cam.width = 320;
+  cam.height = 240;
+  cam.K << 500, 0, 160, 0, 500, 120, 0, 0, 1;
+  rig.cameras.push_back(cam);
+  // Corner k in the tag's frame (z out of its face), 5 cm tag: 25 px at 1 m.
+  auto tag = [](const Eigen::Vector3d& centre, double size, double face_z) {
+    const double h = size / 2;
+    const double x[] = {-h, h, h, -h}, y[] = {-h, -h, h, h};
+    std::array<Eigen::Vector3d, 4> c;
+    // face_z -1: the tag's z towards the camera at the origin (x mirrored to stay a rotation).
+    for (int k = 0; k < 4; ++k) c[k] = centre + Eigen::Vector3d(face_z * x[k], y[k], 0);
+    return c;
+  };
+  PredictedTags tags;
+  tags[{0, 1}] = tag({0, 0, 1}, 0.05, -1);      // facing: kept
+  tags[{0, 2}] = tag({0.1, 0, 1}, 0.05, 1);     // turned away
+  tags[{0, 3}] = tag({0.4, 0, 1}, 0.05, -1);    // centre at u = 360: outside
+  tags[{1, 1}] = tag({0, 0.05, 1}, 0.015, -1);  // 7.5 px edges, under min_edge_px
+  const auto views = ProjectPredictedTags(rig, {"cam00"}, tags, GuidedOptions{});
+  ASSERT_EQ(views.size(), 1u);
+  EXPECT_EQ(views[0].tag, 1);
+  EXPECT_EQ(views[0].frame, 0);
+  EXPECT_EQ(views[0].camera, "cam00");
+  // Corner 0 (x mirrored: +2.5 cm, -2.5 cm) at u = 160 + 12.5, v = 120 - 12.5.
+  EXPECT_NEAR(views[0].corners[0].x, 172.5, 1e-9);
+  EXPECT_NEAR(views[0].corners[0].y, 107.5, 1e-9);
+  EXPECT_THROW(ProjectPredictedTags(rig, {"cam01"}, tags, GuidedOptions{}), Error);
 }
 
 }  // namespace

@@ -538,6 +538,16 @@ class TempDir {
 };
 int TempDir::counter_ = 0;
 
+// `read` throws an Error whose message names `file`.
+void ExpectErrorNaming(const std::function<void()>& read, const std::string& file) {
+  try {
+    read();
+    FAIL() << "expected an Error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(file), std::string::npos) << e.what();
+  }
+}
+
 std::string ReadAll(const std::filesystem::path& p) {
   std::ifstream in(p);
   std::stringstream ss;
@@ -586,12 +596,31 @@ TEST(Files, Tracks2dRoundTripSorted) {
   // A bad row names the file.
   std::ofstream(dir.path() / "bad.csv") << "frame,camera,tag,corner,u,v,source,margin\n"
                                         << "0,cam00,1,7,1,2,detected,3\n";
-  try {
-    ReadTracks2dCsv(dir.path() / "bad.csv");
-    FAIL() << "expected an Error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("bad.csv"), std::string::npos);
-  }
+  ExpectErrorNaming([&] { ReadTracks2dCsv(dir.path() / "bad.csv"); }, "bad.csv");
+}
+
+// truth/tracks2d.csv as the bench and the report read it: views keyed by frame, camera and
+// tag, their visibility, corners by number; a bad number names the file.
+TEST(Files, TruthTracks2dViews) {
+  TempDir dir;
+  const auto path = dir.path() / "tracks2d.csv";
+  std::ofstream(path) << "frame,camera,tag,corner,u,v,visible\n"
+                      << "3,cam01,7,0,10.5,20.25,1\n"
+                      << "3,cam01,7,-1,12,22,1\n"
+                      << "4,cam00,7,2,-1.5,3,0\n";
+  const auto views = ReadTruthTracks2d(path);
+  ASSERT_EQ(views.size(), 2u);
+  const TruthView& a = views.at(ViewKey{3, "cam01", 7});
+  EXPECT_TRUE(a.visible);
+  ASSERT_EQ(a.corners.size(), 2u);
+  EXPECT_EQ(a.corners.at(0), Eigen::Vector2d(10.5, 20.25));
+  EXPECT_EQ(a.corners.at(-1), Eigen::Vector2d(12, 22));
+  const TruthView& b = views.at(ViewKey{4, "cam00", 7});
+  EXPECT_FALSE(b.visible);
+  EXPECT_EQ(b.corners.at(2), Eigen::Vector2d(-1.5, 3));
+  std::ofstream(dir.path() / "bad_truth.csv") << "frame,camera,tag,corner,u,v,visible\n"
+                                              << "x,cam00,7,0,1,2,1\n";
+  ExpectErrorNaming([&] { ReadTruthTracks2d(dir.path() / "bad_truth.csv"); }, "bad_truth.csv");
 }
 
 TEST(Files, Markers3dRoundTripAndTrc) {
@@ -1155,12 +1184,32 @@ TEST(TemporalTracking, RegionAndIdlePassesFindNewcomersEarly) {
   EXPECT_EQ(frames_of(obs, 2), (std::set<int>{6, 7, 8, 9, 10, 11}));
   EXPECT_EQ(summary.backfilled, 0);  // found in frame 6 itself
   EXPECT_GT(summary.region_passes, 0);
+  // region_max_fraction: a region larger than that share of the image is not searched
+  // (tag 2 then waits for the full-frame pass at frame 10); one below it still is.
+  options.temporal_options.region_max_fraction = 0.01;
+  obs = TrackTake(video, {"cam00"}, options, &summary);
+  EXPECT_EQ(frames_of(obs, 2), (std::set<int>{6, 7, 8, 9, 10, 11}));
+  EXPECT_EQ(summary.region_passes, 0);
+  EXPECT_EQ(summary.backfilled, 4);
+  options.temporal_options.region_max_fraction = 0.99;
+  obs = TrackTake(video, {"cam00"}, options, &summary);
+  EXPECT_GT(summary.region_passes, 0);
+  EXPECT_EQ(summary.backfilled, 0);
+  options.temporal_options.region_max_fraction = 0;
   obs = TrackTake(video, {"cam01"}, options, &summary);
   EXPECT_EQ(frames_of(obs, 3), (std::set<int>{3, 4, 5, 6, 7, 8, 9, 10, 11}));
   // Idle full-frame passes at 0 and 2, then 4, which finds tag 3: frame 3 backwards.
   EXPECT_EQ(summary.backfilled, 1);
   // Full-frame passes at 0, 2, 4 and on the last frame (Finish).
   EXPECT_EQ(summary.full_frame_passes, 4);
+  // The idle passes as coarse probes (quad_decimate 2; the 60 px tag is found at it): the
+  // same views, with one more pass, at frame 4 at full detail once the probe found tag 3.
+  options.temporal_options.idle_full_frame_decimate = 2;
+  obs = TrackTake(video, {"cam01"}, options, &summary);
+  EXPECT_EQ(frames_of(obs, 3), (std::set<int>{3, 4, 5, 6, 7, 8, 9, 10, 11}));
+  EXPECT_EQ(summary.backfilled, 1);
+  EXPECT_EQ(summary.full_frame_passes, 5);
+  options.temporal_options.idle_full_frame_decimate = 0;
   // Without them: tag 2 waits for the pass at frame 10 (frames 6-9 backwards), tag 3 too.
   options.temporal_options.region_every = 0;
   options.temporal_options.idle_full_frame_every = 0;
@@ -1197,6 +1246,11 @@ TEST(TemporalTracking, OptionsAreChecked) {
   options = TrackOptions();
   options.temporal_options.region_decimate = 0.5;
   EXPECT_FALSE(options.IsValid(&error));
+  options = TrackOptions();
+  options.temporal_options.idle_full_frame_decimate = 0.5;
+  EXPECT_FALSE(options.IsValid(&error));
+  options.temporal_options.idle_full_frame_decimate = 2;
+  EXPECT_TRUE(options.IsValid(&error));
 }
 
 // ---------------------------------------------------------------------------------------

@@ -4,9 +4,13 @@
 // (2 px a cell, blurred) read reliably from a prediction within a pixel or two.
 #pragma once
 
+#include <Eigen/Core>
+#include <array>
 #include <filesystem>
 #include <map>
+#include <opencv2/core.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "muybridge/capture/camera.h"
@@ -60,6 +64,10 @@ struct GuidedOptions {
   double chase_scale = 2;
   double chase_max_offset = 0.5;
   double chase_border_px = 1.5;
+  // DetectAtPredictedViews: also the chase's crop detection where the code does not read at
+  // the predicted corners. Standard take, predictions from the solved skeleton: 160 views
+  // found without it (0.26 s CPU), 159 with it (3.2 s).
+  bool predicted_detect = false;
   bool IsValid(std::string* error) const;
 };
 
@@ -71,10 +79,14 @@ struct GuidedSummary {
   double search_s = 0;        // triangulation, projection and FitKnownTag, summed
   double search_cpu_s = 0;    // search_s as CPU time of the threads that did it (with chase)
   double wall_s = 0;
-  long chase_requests = 0;     // views searched by ChaseMissingViews
-  long chase_found = 0;        // of those, found (new `detected` views; counted in `found` too)
-  long chase_near_border = 0;  // of those, read by FitKnownTag inside the filter's border
-  double chase_cpu_s = 0;      // ChaseMissingViews' search (decoding excluded), CPU, summed
+  long chase_requests = 0;         // views searched by ChaseMissingViews
+  long chase_found = 0;            // of those, found (new `detected` views; counted in `found` too)
+  long chase_near_border = 0;      // of those, read by FitKnownTag inside the filter's border
+  double chase_cpu_s = 0;          // ChaseMissingViews' search (decoding excluded), CPU, summed
+  long predicted_requests = 0;     // views searched by DetectAtPredictedViews
+  long predicted_found = 0;        // of those, found (new `detected` views)
+  long predicted_near_border = 0;  // of those, inside the filter's border (as chase_near_border)
+  double predicted_cpu_s = 0;      // DetectAtPredictedViews' search (decoding excluded), CPU
 };
 
 // Looks again for the views `obs` misses (see GuidedOptions) in the videos under video_dir
@@ -107,5 +119,47 @@ std::vector<Observation2d> ChaseMissingViews(const std::filesystem::path& video_
                                              const std::map<std::string, int>& offsets,
                                              const TrackOptions& track,
                                              const GuidedOptions& options, GuidedSummary* summary);
+
+// Model-guided detection: where a model (the solved skeleton, say) places a tag, it is looked
+// for as the chase looks: FitKnownTag from the predicted corners (chase_search_px, max_errors,
+// min_contrast; near the border as chase_border_px), and with predicted_detect the detector
+// in a tight crop around them; only the tag's own id, its code read. This finds the
+// views that neither the other cameras (the tag triangulated) nor the camera's own nearby
+// frames (the chase) can predict: a tag seen by fewer than two cameras, away from its own
+// detections for more than chase_frames.
+
+// One view to look for: tag `tag`'s black-square corners (DESIGN.md §2 order) predicted in
+// `camera`'s image at reference frame `frame`.
+struct PredictedView {
+  int frame = 0;
+  std::string camera;
+  int tag = 0;
+  std::array<cv::Point2d, 4> corners;
+};
+
+// World corners (DESIGN.md §2 order) of tags, keyed by (reference frame, tag).
+using PredictedTags = std::map<std::pair<int, int>, std::array<Eigen::Vector3d, 4>>;
+
+// The views of `tags` in the rig's `cameras` that GuidedDetect would look for: the tag faces
+// the camera within max_view_angle_deg, lies inside the image by border_px and its shortest
+// projected edge is at least min_edge_px. Sorted by camera (as listed), frame, tag. Throws
+// Error for a camera not in the rig.
+std::vector<PredictedView> ProjectPredictedTags(const Rig& rig,
+                                                const std::vector<std::string>& cameras,
+                                                const PredictedTags& tags,
+                                                const GuidedOptions& options);
+
+// Looks for the `views` that `obs` has no `detected` row of (ids outside track.accept_ids,
+// when it is not empty, and cameras not in `cameras` are skipped) in the videos under
+// video_dir, at their predicted corners. Returns `obs` with the views found added as
+// `detected` rows (margin as FitKnownTag's or the detector's) and their `tracked` rows
+// removed, sorted by frame, camera, tag, corner. Frames, offsets and threads as
+// ChaseMissingViews; deterministic. Adds its counts to `summary` (optional, predicted_*).
+// Throws Error naming the file for a video that cannot be read.
+std::vector<Observation2d> DetectAtPredictedViews(
+    const std::filesystem::path& video_dir, const std::vector<std::string>& cameras,
+    const std::vector<Observation2d>& obs, const std::vector<PredictedView>& views,
+    const std::map<std::string, int>& offsets, const TrackOptions& track,
+    const GuidedOptions& options, GuidedSummary* summary);
 
 }  // namespace muybridge::tracking

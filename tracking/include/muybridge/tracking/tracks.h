@@ -7,6 +7,7 @@
 #include <map>
 #include <set>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "muybridge/capture/camera.h"
@@ -28,6 +29,17 @@ struct Observation2d {
 // Rows sorted by frame, camera, tag, corner; written atomically.
 void WriteTracks2dCsv(const std::filesystem::path& path, const std::vector<Observation2d>& obs);
 std::vector<Observation2d> ReadTracks2dCsv(const std::filesystem::path& path);
+
+// One view (frame, camera, tag) of a synthetic take's truth/tracks2d.csv: whether it counts
+// as visible, and the true pixels of the corners it lists (0-3, -1 the centre).
+struct TruthView {
+  bool visible = false;
+  std::map<int, Eigen::Vector2d> corners;
+};
+using ViewKey = std::tuple<int, std::string, int>;  // frame, camera, tag
+// Reads truth/tracks2d.csv (columns frame, camera, tag, corner, u, v, visible); throws Error
+// naming the file for a missing column or a bad number.
+std::map<ViewKey, TruthView> ReadTruthTracks2d(const std::filesystem::path& path);
 
 // Checks that reject detections which cannot be a tag seen whole: cut by the image border,
 // not a convex quad wound as a tag is, too small, too long and thin, or too skewed. Off by
@@ -71,6 +83,10 @@ struct TemporalOptions {
   // While a camera follows no tag (the subject not yet in its view), a full-frame pass at
   // least every this many frames (0: full_frame_every only). Measured: see region_every.
   int idle_full_frame_every = 0;
+  // Those idle passes first find quads at this quad_decimate (0: as full_frame_decimate, no
+  // second pass), a probe for the subject's coming; when that finds a tag, the frame is
+  // searched again as a full-frame pass.
+  double idle_full_frame_decimate = 0;
   // With DetectorOptions::fit_edges_linear (the corners are fitted edges either way), a tag
   // followed is first looked for without the detector: FitKnownTag from its predicted
   // corners (search verify_search_px), its cells read against its known code (at most
@@ -140,6 +156,15 @@ struct TemporalOptions {
   // The same with crop_search off: standard take 0.920 at 3.0-4.2 s over runs (1.8-3.2x
   // faster than full-frame detection, no loss), demo take 0.956 at 2.1 s (1.4x).
   int region_every = 0;
+  // A camera's region pass is skipped (the per-tag crops search alone) when its region
+  // covers more than this fraction of the image: a subject that fills the view makes a
+  // region pass cost about a full-frame pass. Outside (0, 1): never skipped. Measured with
+  // muybridge_track_bench (one run each, region_every 2, idle every 6 at decimate 2,
+  // subject_scale 1, crop_search off, full_frame_every 60, no chasing): human ring 3.55x at
+  // 0.25 (no region pass left), 3.56x at 0.35, 2.17x at 0.45, 1.79x at 0.5, all without
+  // loss; the standard line take loses views at 0.25 (0.658 of visible views against 0.898
+  // full-frame) and 0.4 (0.757): no one value serves both, so not used by default.
+  double region_max_fraction = 0;
   // The region passes find quads at this quad_decimate (0: DetectorOptions::quad_decimate).
   double region_decimate = 0;
   // The subject region also with quads found on the linearized frame (as
