@@ -359,13 +359,17 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   } else {
     results = ik::SolveSequence(subject, *solver, per_frame, &summary);
   }
-  // ms_per_frame: the solvers' own thread CPU time (IkSummary::cpu_seconds), so that other
-  // processes' load does not decide it; file reading is outside it, wall_s has it all.
+  // ms_per_frame (DESIGN.md §6): the wall clock of the pose solve on its one thread
+  // (IkSummary::total_seconds; reading files and the subject estimate are outside it, wall_s
+  // has them); cpu_ms_per_frame: that thread's CPU time, which other processes' load does
+  // not inflate.
+  double solve_wall_s = summary.total_seconds;
   double solve_cpu_s = summary.cpu_seconds;
   if (options.smooth) {  // the per-frame solve is the smoothing's initial guess (smoothing.h)
     ik::SmoothingOptions so;
     so.fps = take.fps;
     results = ik::SmoothSequence(subject, ik_options, so, per_frame, results, &summary);
+    solve_wall_s += summary.total_seconds;
     solve_cpu_s += summary.cpu_seconds;
   }
   const double solve_s = Seconds(t0);
@@ -400,8 +404,8 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
        {"frames", static_cast<int>(results.size())},
        {"solved", summary.solved},
        {"flagged", summary.flagged},
-       {"ms_per_frame", results.empty() ? 0.0 : 1000.0 * solve_cpu_s / results.size()},
-       {"wall_ms_per_frame", results.empty() ? 0.0 : 1000.0 * solve_s / results.size()},
+       {"ms_per_frame", results.empty() ? 0.0 : 1000.0 * solve_wall_s / results.size()},
+       {"cpu_ms_per_frame", results.empty() ? 0.0 : 1000.0 * solve_cpu_s / results.size()},
        {"mean_iterations", summary.mean_iterations},
        {"solver", options.solver},
        // gradient descent fits the markers only (it has no ray residuals)

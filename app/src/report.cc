@@ -139,6 +139,7 @@ IkData IkFigures(const fs::path& dir, const fs::path& truth, int shift) {
   const json rec = ReadStageRecord(dir, "solve");
   if (rec.is_object()) {
     j["ms_per_frame"] = rec.value("ms_per_frame", 0.0);
+    j["cpu_ms_per_frame"] = rec.value("cpu_ms_per_frame", 0.0);
     j["solver"] = rec.value("solver", "");
     j["fit"] = rec.value("fit", "markers");
     j["smooth"] = rec.value("smooth", false);

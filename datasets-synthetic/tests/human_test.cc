@@ -201,7 +201,7 @@ TEST(HumanTest, MakeSceneKnowsTheHumans) {
 
 // Per segment, the fraction of frames in which at least two cameras of an 8-camera ring
 // (1280 x 720) see one of its tags well enough to detect it: visible (DESIGN.md §4) with a
-// black square of at least 20 px and within 65° of face-on (the sizes and angles where the
+// black square of at least 18 px and within 70° of face-on (the sizes and angles where the
 // detector finds nearly every view; tracking/bench/classify_misses.py on the horse ring).
 std::map<std::string, double> TwoCameraFractions(const Scene& scene, double duration, int frames) {
   const ik::Skeleton& s = scene.subject;

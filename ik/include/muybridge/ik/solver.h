@@ -108,8 +108,9 @@ struct IkSummary {
   int solved = 0;
   int flagged = 0;
   double total_seconds = 0;    // wall clock of the whole solve
-  // The solving thread's CPU time (CLOCK_THREAD_CPUTIME_ID) over the whole solve: what the
-  // report's ms_per_frame is made of, so that other processes' load does not decide it.
+  // The solving thread's CPU time (CLOCK_THREAD_CPUTIME_ID) over the whole solve: the
+  // report's cpu_ms_per_frame (ms_per_frame is total_seconds'), which other processes' load
+  // does not inflate.
   double cpu_seconds = 0;
   double mean_iterations = 0;  // over all frames (a frame flagged before solving counts 0)
   std::string solver;          // "ceres" or "gradient-descent"
