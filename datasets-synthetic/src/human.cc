@@ -142,16 +142,6 @@ Gait MakeGait(HumanGait g) {
   return p;
 }
 
-// Corners of a box in its link frame.
-std::array<V, 8> BoxCorners(const ik::Box& b) {
-  std::array<V, 8> c;
-  for (int i = 0; i < 8; ++i) {
-    const V u(i & 1 ? 0.5 : -0.5, i & 2 ? 0.5 : -0.5, i & 4 ? 0.5 : -0.5);
-    c[i] = b.center + b.size.cwiseProduct(u);
-  }
-  return c;
-}
-
 ik::Joint Socket(const std::string& name, int parent, const V& offset, const V& center,
                  const V& size, ik::DofLimit z, ik::DofLimit x, ik::DofLimit y) {
   ik::Joint j = MakeJointWithBox(name, parent, ik::JointType::kSocket, offset, center, size);
@@ -580,7 +570,7 @@ void FrameVolume(std::vector<Eigen::VectorXd> poses, bool travel, Scene* scene) 
   for (const auto& q : poses) {
     const auto frames = ik::ComputeWorldFrames(scene->subject, q);
     for (size_t j = 0; j < frames.size(); ++j)
-      for (const V& c : BoxCorners(scene->subject.joints[j].body)) corners.push_back(frames[j] * c);
+      for (const V& c : scene->subject.joints[j].body.Corners()) corners.push_back(frames[j] * c);
   }
   auto framed = [&](double radius) {
     Scene probe;
@@ -713,7 +703,7 @@ BvhMotion TransferBvh(const std::filesystem::path& path, const ik::Skeleton& hum
     const auto frames = ik::ComputeWorldFrames(human, q);
     double lo = std::numeric_limits<double>::infinity();
     for (int j : feet)
-      for (const V& c : BoxCorners(human.joints[j].body)) lo = std::min(lo, (frames[j] * c).y());
+      for (const V& c : human.joints[j].body.Corners()) lo = std::min(lo, (frames[j] * c).y());
     lowest.push_back(lo);
   }
   std::sort(lowest.begin(), lowest.end());
