@@ -215,21 +215,12 @@ bool Chaser::Detect(const cv::Mat& grey, int tag, const Quad& start, TagDetectio
   const cv::Rect r = GrownRect(start, o_.chase_crop_grow * size + 6, grey.size());
   if (r.width < 8 || r.height < 8) return false;
   const cv::Point2d centre = QuadCenter(start);
-  const double bp = track_.filter.border_px;
   // One pass at chase_scale: on the standard take, scale 1 and the other encoding found
   // nothing more at twice the cost.
   for (TagDetection& f : detector_.DetectScaled(grey(r), o_.chase_scale)) {
     if (f.id != tag) continue;
     // Cut by an edge of the crop that is not the image's: not the whole tag.
-    const cv::Point2d c = QuadCenter(f.corners);
-    bool cut = false;
-    for (const cv::Point2d& corner : f.corners) {
-      const cv::Point2d q = c + (1 + track_.filter.white_border) * (corner - c);
-      cut = cut || (r.x > 0 && q.x < bp) || (r.y > 0 && q.y < bp) ||
-            (r.x + r.width < grey.cols && q.x > r.width - 1 - bp) ||
-            (r.y + r.height < grey.rows && q.y > r.height - 1 - bp);
-    }
-    if (cut) continue;
+    if (internal::CutByCropEdge(f, r, grey.size(), track_.filter)) continue;
     const cv::Point2d offset(r.x, r.y);
     for (cv::Point2d& q : f.corners) q += offset;
     f.center += offset;

@@ -281,7 +281,6 @@ std::map<int, TagDetection> TemporalTracker::DetectInCrops(const cv::Mat& grey,
 
   const double c0 = ThreadCpuSeconds();
   std::map<int, TagDetection> best;
-  const double b = options_.filter.border_px;
   for (const Crop& crop : crops) {
     const cv::Rect& r = crop.rect;
     ++out_->roi_passes;
@@ -291,16 +290,7 @@ std::map<int, TagDetection> TemporalTracker::DetectInCrops(const cv::Mat& grey,
     for (TagDetection& d : found) {
       // A tag cut by an edge of the crop that is not the image's is left to flow or to a
       // full-frame pass: its corners would not be those of the whole tag.
-      bool cut = false;
-      const cv::Point2d centre = QuadCenter(d.corners);
-      for (const cv::Point2d& corner : d.corners) {
-        // The tag with its white border (as RejectReason's border test).
-        const cv::Point2d p = centre + (1 + options_.filter.white_border) * (corner - centre);
-        cut = cut || (r.x > 0 && p.x < b) || (r.y > 0 && p.y < b) ||
-              (r.x + r.width < grey.cols && p.x > r.width - 1 - b) ||
-              (r.y + r.height < grey.rows && p.y > r.height - 1 - b);
-      }
-      if (cut) continue;
+      if (CutByCropEdge(d, r, grey.size(), options_.filter)) continue;
       const cv::Point2d offset(r.x, r.y);
       for (cv::Point2d& p : d.corners) p += offset;
       d.center += offset;

@@ -63,6 +63,13 @@ void KeepBest(const std::vector<TagDetection>& found, const cv::Size& size,
 void ForEachCamera(const std::filesystem::path& video_dir, const std::vector<std::string>& cameras,
                    int threads, const std::function<void(int, const std::atomic<bool>&)>& work);
 
+// Whether a tag found in `crop` of an image of `image` size (corners in crop pixels) is cut
+// by an edge of the crop that is not the image's: the tag with its white border (as
+// RejectReason's border test) comes within filter.border_px of that edge, so its corners
+// would not be those of the whole tag.
+bool CutByCropEdge(const TagDetection& d, const cv::Rect& crop, const cv::Size& image,
+                   const DetectionFilter& filter);
+
 // The per-camera loops: every frame full-frame, or temporal tracking.
 void TrackCameraFullFrame(const std::filesystem::path& video_dir, const std::string& camera,
                           const TrackOptions& options, const AprilTagDetector& detector,

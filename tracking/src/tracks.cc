@@ -312,6 +312,20 @@ void TrackCameraFullFrame(const fs::path& video_dir, const std::string& camera,
   }
 }
 
+bool CutByCropEdge(const TagDetection& d, const cv::Rect& crop, const cv::Size& image,
+                   const DetectionFilter& filter) {
+  const double b = filter.border_px;
+  const cv::Point2d centre = QuadCenter(d.corners);
+  for (const cv::Point2d& corner : d.corners) {
+    const cv::Point2d p = centre + (1 + filter.white_border) * (corner - centre);
+    if ((crop.x > 0 && p.x < b) || (crop.y > 0 && p.y < b) ||
+        (crop.x + crop.width < image.width && p.x > crop.width - 1 - b) ||
+        (crop.y + crop.height < image.height && p.y > crop.height - 1 - b))
+      return true;
+  }
+  return false;
+}
+
 void ForEachCamera(const fs::path& video_dir, const std::vector<std::string>& cameras, int threads,
                    const std::function<void(int, const std::atomic<bool>&)>& work) {
   const int n = static_cast<int>(cameras.size());
