@@ -401,6 +401,23 @@ Eigen::VectorXd MixedChainPose(const Skeleton& s, const double* const* params) {
   return pose;
 }
 
+// Random parameter blocks of MakeMixedChain's marker cost, drawn in a fixed order: root
+// translation, two unit quaternions, the saddle's two angles, the hinge's.
+struct MixedChainParams {
+  double tr[3], sad[2], hin[1];
+  Eigen::Quaterniond q0, q1;
+  const double* blocks[5] = {tr, q0.coeffs().data(), q1.coeffs().data(), sad, hin};
+  MixedChainParams(std::mt19937& rng, std::uniform_real_distribution<double>& u) {
+    for (double& x : tr) x = u(rng);
+    q0 = Eigen::Quaterniond::UnitRandom();
+    q1 = Eigen::Quaterniond::UnitRandom();
+    for (double& x : sad) x = u(rng);
+    hin[0] = 2 * u(rng);
+  }
+  MixedChainParams(const MixedChainParams&) = delete;
+  MixedChainParams& operator=(const MixedChainParams&) = delete;
+};
+
 TEST(CostFunctions, MarkerCostPassesTheGradientChecker) {
   const Skeleton s = MakeMixedChain();
   std::mt19937 rng(3);
@@ -416,11 +433,9 @@ TEST(CostFunctions, MarkerCostPassesTheGradientChecker) {
   ceres::NumericDiffOptions nd;
   ceres::GradientChecker checker(&cost, &manifolds, nd);
   for (int t = 0; t < 10; ++t) {
-    double tr[3] = {u(rng), u(rng), u(rng)};
-    Eigen::Quaterniond q0 = Eigen::Quaterniond::UnitRandom(), q1 = Eigen::Quaterniond::UnitRandom();
-    if (t == 0) q0 = q1 = Eigen::Quaterniond::Identity();  // the rest pose
-    double sad[2] = {u(rng), u(rng)}, hin[1] = {2 * u(rng)};
-    const double* params[5] = {tr, q0.coeffs().data(), q1.coeffs().data(), sad, hin};
+    MixedChainParams draw(rng, u);
+    if (t == 0) draw.q0 = draw.q1 = Eigen::Quaterniond::Identity();  // the rest pose
+    const double* const* params = draw.blocks;
     ceres::GradientChecker::ProbeResults results;
     EXPECT_LT(GradientCheckError(checker, params, &results), 1e-7) << results.error_log;
     // The residual is the weighted corner error computed by forward kinematics.
@@ -490,11 +505,8 @@ TEST(CostFunctions, CompressedMarkerCostKeepsTheCornersSumOfSquaresAndGradient) 
     return all;
   };
   for (int t = 0; t < 10; ++t) {
-    double tr[3] = {u(rng), u(rng), u(rng)};
-    const Eigen::Quaterniond q0 = Eigen::Quaterniond::UnitRandom(),
-                             q1 = Eigen::Quaterniond::UnitRandom();
-    double sad[2] = {u(rng), u(rng)}, hin[1] = {2 * u(rng)};
-    const double* params[5] = {tr, q0.coeffs().data(), q1.coeffs().data(), sad, hin};
+    const MixedChainParams draw(rng, u);
+    const double* const* params = draw.blocks;
     ceres::GradientChecker::ProbeResults results;
     EXPECT_LT(GradientCheckError(checker, params, &results), 1e-7) << results.error_log;
     // Same sum of squares (with the shift), gradient and Gauss-Newton matrix as the 12 rows
@@ -527,11 +539,8 @@ TEST(CostFunctions, RayMarkerCostPassesTheGradientChecker) {
   ceres::NumericDiffOptions nd;
   ceres::GradientChecker checker(&cost, &manifolds, nd);
   for (int t = 0; t < 10; ++t) {
-    double tr[3] = {u(rng), u(rng), u(rng)};
-    const Eigen::Quaterniond q0 = Eigen::Quaterniond::UnitRandom(),
-                             q1 = Eigen::Quaterniond::UnitRandom();
-    double sad[2] = {u(rng), u(rng)}, hin[1] = {2 * u(rng)};
-    const double* params[5] = {tr, q0.coeffs().data(), q1.coeffs().data(), sad, hin};
+    const MixedChainParams draw(rng, u);
+    const double* const* params = draw.blocks;
     ceres::GradientChecker::ProbeResults results;
     EXPECT_LT(GradientCheckError(checker, params, &results), 1e-7) << results.error_log;
     // The residual is the weighted offset of the corner from its ray, perpendicular to it.
