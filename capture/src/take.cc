@@ -128,4 +128,17 @@ bool FrameSource::Next(cv::Mat* grey) {
   return true;
 }
 
+bool FrameSource::ReadAt(int index, cv::Mat* grey) {
+  if (index < next_)
+    throw Error(path_, "frame " + std::to_string(index) + " asked for after frame " +
+                           std::to_string(next_ - 1) + " was read");
+  while (next_ < index && next_ < frame_count_) {
+    if (!is_sequence_ && !impl_->cap.grab())
+      throw Error(path_, "cannot decode frame " + std::to_string(next_) + " of " +
+                             std::to_string(frame_count_) + " (truncated or corrupt video)");
+    ++next_;
+  }
+  return next_ == index && Next(grey);
+}
+
 }  // namespace muybridge

@@ -8,9 +8,13 @@
 #include <filesystem>
 #include <fstream>
 #include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 #include <random>
 
 #include "muybridge/capture/io.h"
+#include "muybridge/capture/take.h"
 
 namespace muybridge {
 namespace {
@@ -185,6 +189,56 @@ TEST(Io, WriteFileAtomicLeavesNoTemporary) {
                                  }),
                Error);
   EXPECT_EQ(Listing(path.parent_path()), std::vector<std::string>{"out.json"});
+}
+
+// FrameSource::ReadAt gives the frame Next would have given at that index, for an H.264 MP4
+// (the frames passed over are decoded, not converted) and for a PNG sequence; asking for a
+// frame already passed is an error naming the file, and a frame past the end is false.
+TEST(FrameSource, ReadAtMatchesNext) {
+  TempDir dir("frames");
+  const int kFrames = 8;
+  auto frame = [](int i) {
+    cv::Mat m(48, 64, CV_8UC3, cv::Scalar::all(20 + 25 * i));
+    cv::rectangle(m, cv::Rect(4 * i, 8, 12, 12), cv::Scalar::all(250), cv::FILLED);
+    return m;
+  };
+  {
+    fs::create_directories(dir.path() / "video" / "cam01");
+    cv::VideoWriter writer((dir.path() / "video" / "cam00.mp4").string(), cv::CAP_FFMPEG,
+                           cv::VideoWriter::fourcc('a', 'v', 'c', '1'), 30, cv::Size(64, 48));
+    for (int i = 0; i < kFrames; ++i) {
+      cv::imwrite((dir.path() / "video" / "cam01" / (std::to_string(100 + i) + ".png")).string(),
+                  frame(i));
+    }
+    if (!writer.isOpened()) GTEST_SKIP() << "OpenCV cannot write H.264 MP4 here";
+    for (int i = 0; i < kFrames; ++i) writer.write(frame(i));
+  }
+  for (const std::string cam : {"cam00", "cam01"}) {
+    SCOPED_TRACE(cam);
+    std::vector<cv::Mat> all;
+    {
+      FrameSource src(dir.path() / "video", cam);
+      cv::Mat grey;
+      while (src.Next(&grey)) all.push_back(grey.clone());
+    }
+    ASSERT_EQ(static_cast<int>(all.size()), kFrames);
+    FrameSource src(dir.path() / "video", cam);
+    cv::Mat grey;
+    for (int index : {0, 3, 4, 7}) {
+      ASSERT_TRUE(src.ReadAt(index, &grey));
+      EXPECT_EQ(src.next_index(), index + 1);
+      EXPECT_EQ(cv::norm(grey, all[index], cv::NORM_INF), 0) << "frame " << index;
+    }
+    EXPECT_FALSE(src.ReadAt(kFrames + 2, &grey));
+    FrameSource again(dir.path() / "video", cam);
+    ASSERT_TRUE(again.ReadAt(5, &grey));
+    try {
+      again.ReadAt(2, &grey);
+      ADD_FAILURE() << "no error for a frame already passed";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(cam), std::string::npos) << e.what();
+    }
+  }
 }
 
 }  // namespace

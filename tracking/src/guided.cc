@@ -88,12 +88,12 @@ void SearchCamera(const std::filesystem::path& video_dir, const std::string& cam
   for (const Request& r : work->requests) {
     if (stop) return;
     auto t0 = Clock::now();
-    while (index < r.video_frame) {
-      if (!source.Next(&grey)) break;
-      ++index;
+    if (index < r.video_frame) {
+      if (!source.ReadAt(r.video_frame, &grey)) break;  // the video is shorter than the tracks say
+      index = r.video_frame;
     }
     work->decode_s += Seconds(t0);
-    if (index != r.video_frame) break;  // the video is shorter than the tracks say
+    if (index != r.video_frame) break;  // requests come in frame order
     t0 = Clock::now();
     const double c0 = internal::ThreadCpuSeconds();
     auto image = tag_images.find(r.tag);

@@ -449,8 +449,11 @@ std::vector<Observation2d> DetectAtPredictedViews(
         int video_frame = -1;
         for (const PredictedView* v : wanted[i]) {
           if (stop) return;
-          while (video_frame < v->frame - offset && source.Next(&grey)) ++video_frame;
-          if (video_frame != v->frame - offset) break;  // the video is shorter
+          if (video_frame < v->frame - offset) {
+            if (!source.ReadAt(v->frame - offset, &grey)) break;  // the video is shorter
+            video_frame = v->frame - offset;
+          }
+          if (video_frame != v->frame - offset) break;  // views come in frame order
           const double c0 = internal::ThreadCpuSeconds();
           TagDetection d;
           bool near_border = false;

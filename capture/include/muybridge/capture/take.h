@@ -51,6 +51,10 @@ class FrameSource {
   // Reads the next frame as grey. Returns false at the end. Throws Error when a frame
   // cannot be decoded before the stated count was reached (a truncated file).
   bool Next(cv::Mat* grey);
+  // Reads frame `index` (not before next_index()) as grey, passing over the frames before it
+  // without converting them (a video still decodes them). Returns false when the source ends
+  // first; throws as Next.
+  bool ReadAt(int index, cv::Mat* grey);
   int next_index() const { return next_; }
 
  private:
