@@ -137,7 +137,14 @@ int main(int argc, char** argv) {
                  "renumber the tracked frames by random offsets in -MAX..MAX per camera and "
                  "estimate them (needs cameras.json)");
   app.add_option("--seed", seed, "seed of the simulated offsets");
-  TemporalOptions topt;
+  // --fast: the preset's options (FastTemporalOptions, guided detection without chasing) as
+  // the defaults of the flags below, which may change them.
+  bool fast = false;
+  for (int i = 1; i < argc; ++i) fast = fast || std::string(argv[i]) == "--fast";
+  app.add_flag("--fast", fast,
+               "the fast preset (FastTemporalOptions, --guided-chase 0) as the defaults");
+  TemporalOptions topt = fast ? FastTemporalOptions() : TemporalOptions();
+  if (fast) every = topt.full_frame_every;
   app.add_option("--full-scale", topt.full_frame_scale, "temporal: full-frame passes' scale");
   app.add_option("--full-decimate", topt.full_frame_decimate,
                  "temporal: full-frame passes' quad_decimate (0: the detector's)");
@@ -152,6 +159,9 @@ int main(int argc, char** argv) {
   app.add_option("--subject-scale", topt.subject_scale, "temporal: subject region scale");
   app.add_option("--region-every", topt.region_every,
                  "temporal: the region around the tags followed every N frames (0: never)");
+  app.add_option("--region-speed", topt.region_min_speed_px,
+                 "temporal: region passes only while the tags followed move at least this "
+                 "fast (median, px/frame; 0: always)");
   app.add_option("--region-max", topt.region_max_fraction,
                  "temporal: no region pass when the region exceeds this image fraction");
   app.add_option("--subject-grow", topt.subject_grow, "temporal: subject region growth");
@@ -179,6 +189,7 @@ int main(int argc, char** argv) {
   app.add_option("--subject-other", topt.subject_other_encoding,
                  "temporal: subject region on the other encoding too");
   GuidedOptions gopt;
+  if (fast) gopt.chase_frames = 0;
   app.add_option("--guided-rounds", gopt.rounds, "guided detection rounds after temporal (0: off)");
   app.add_option("--guided-interp", gopt.max_interpolate_frames,
                  "guided: frames interpolated over");

@@ -163,7 +163,25 @@ class TemporalTracker {
   std::map<int, TagState> tags_;
   std::deque<PastFrame> past_;  // oldest first; the current frame is appended last
   int last_full_ = std::numeric_limits<int>::min() / 2;
+  // TemporalOptions::region_min_speed_px: whether the tags followed move that fast (true
+  // when none has a velocity yet).
+  bool MovesFast() const;
 };
+
+bool TemporalTracker::MovesFast() const {
+  if (!(t_.region_min_speed_px > 0)) return true;
+  std::vector<double> speeds;
+  for (const auto& [id, s] : tags_) {
+    if (!s.has_velocity) continue;
+    double fastest = 0;
+    for (const cv::Point2d& v : s.velocity) fastest = std::max(fastest, std::hypot(v.x, v.y));
+    speeds.push_back(fastest);
+  }
+  if (speeds.empty()) return true;
+  auto middle = speeds.begin() + speeds.size() / 2;
+  std::nth_element(speeds.begin(), middle, speeds.end());
+  return *middle >= t_.region_min_speed_px;
+}
 
 PastFrame* TemporalTracker::Past(int frame) {
   for (PastFrame& p : past_) {
@@ -535,10 +553,15 @@ void TemporalTracker::FlowGroup(const cv::Mat& prev, const cv::Mat& grey,
   std::vector<float> err;
   const cv::Size window(t_.flow_window_px, t_.flow_window_px);
   const cv::TermCriteria criteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
-  cv::calcOpticalFlowPyrLK(prev(region), grey(region), from, to, status, err, window,
-                           t_.flow_levels, criteria, cv::OPTFLOW_USE_INITIAL_FLOW);
-  cv::calcOpticalFlowPyrLK(grey(region), prev(region), to, back, back_status, err, window,
-                           t_.flow_levels, criteria, cv::OPTFLOW_USE_INITIAL_FLOW);
+  // Each image's pyramid (with its derivatives) built once, for both directions.
+  std::vector<cv::Mat> prev_pyramid, grey_pyramid;
+  const int levels =
+      cv::buildOpticalFlowPyramid(prev(region), prev_pyramid, window, t_.flow_levels, true);
+  cv::buildOpticalFlowPyramid(grey(region), grey_pyramid, window, t_.flow_levels, true);
+  cv::calcOpticalFlowPyrLK(prev_pyramid, grey_pyramid, from, to, status, err, window, levels,
+                           criteria, cv::OPTFLOW_USE_INITIAL_FLOW);
+  cv::calcOpticalFlowPyrLK(grey_pyramid, prev_pyramid, to, back, back_status, err, window, levels,
+                           criteria, cv::OPTFLOW_USE_INITIAL_FLOW);
   // Flowed corners follow texture; in linear light, re-fit the tag's edges to them.
   cv::Mat linear;
   if (options_.detector.fit_edges_linear) {
@@ -682,7 +705,7 @@ void TemporalTracker::Process(int frame, const cv::Mat& grey) {
       }
     } else if (!wanted.empty()) {
       std::vector<Wanted> rest = wanted;
-      if (t_.region_every > 0 && (frame - last_full_) % t_.region_every == 0) {
+      if (t_.region_every > 0 && (frame - last_full_) % t_.region_every == 0 && MovesFast()) {
         // The region around the tags followed, at scale 1: the tags followed that the
         // detector finds there and newcomers near them, in one pass.
         found = DetectRegion(grey, wanted);
@@ -868,3 +891,20 @@ void TrackCameraTemporal(const std::filesystem::path& video_dir, const std::stri
 }
 
 }  // namespace muybridge::tracking::internal
+
+namespace muybridge::tracking {
+
+TemporalOptions FastTemporalOptions() {
+  TemporalOptions o;
+  o.full_frame_every = 60;
+  o.idle_full_frame_every = 6;
+  o.idle_full_frame_decimate = 2;
+  o.subject_scale = 1;
+  o.crop_search = false;
+  o.region_every = 2;
+  o.region_min_speed_px = 8;
+  o.flow_window_px = 15;
+  return o;
+}
+
+}  // namespace muybridge::tracking

@@ -200,6 +200,9 @@ bool TemporalOptions::IsValid(std::string* error) const {
   }
   if (!(subject_grow >= 0)) return Fail(error, "temporal.subject_grow must be >= 0");
   if (region_every < 0) return Fail(error, "temporal.region_every must be >= 0");
+  if (!(region_min_speed_px >= 0)) {
+    return Fail(error, "temporal.region_min_speed_px must be >= 0");
+  }
   if (idle_full_frame_every < 0) {
     return Fail(error, "temporal.idle_full_frame_every must be >= 0");
   }

@@ -16,6 +16,7 @@
 #include <random>
 #include <sstream>
 #include <thread>
+#include <tuple>
 
 #include "muybridge/capture/io.h"
 #include "muybridge/tracking/apriltag.h"
@@ -1196,6 +1197,19 @@ TEST(TemporalTracking, RegionAndIdlePassesFindNewcomersEarly) {
   EXPECT_GT(summary.region_passes, 0);
   EXPECT_EQ(summary.backfilled, 0);
   options.temporal_options.region_max_fraction = 0;
+  // region_min_speed_px: tag 1 moves 3 px a frame. Above that, region passes run only in
+  // frame 1, where it has no velocity yet, and tag 2 waits for the pass at frame 10; below
+  // it they run as without the option.
+  // (Frames 1-9 and 11 when every region pass runs: 10 is a full-frame pass.)
+  for (const auto& [speed, passes, backfilled] :
+       {std::tuple{4.0, 1L, 4L}, std::tuple{2.5, 10L, 0L}}) {
+    options.temporal_options.region_min_speed_px = speed;
+    obs = TrackTake(video, {"cam00"}, options, &summary);
+    EXPECT_EQ(frames_of(obs, 2), (std::set<int>{6, 7, 8, 9, 10, 11})) << speed;
+    EXPECT_EQ(summary.region_passes, passes) << speed;
+    EXPECT_EQ(summary.backfilled, backfilled) << speed;
+  }
+  options.temporal_options.region_min_speed_px = 0;
   obs = TrackTake(video, {"cam01"}, options, &summary);
   EXPECT_EQ(frames_of(obs, 3), (std::set<int>{3, 4, 5, 6, 7, 8, 9, 10, 11}));
   // Idle full-frame passes at 0 and 2, then 4, which finds tag 3: frame 3 backwards.
@@ -1251,6 +1265,11 @@ TEST(TemporalTracking, OptionsAreChecked) {
   EXPECT_FALSE(options.IsValid(&error));
   options.temporal_options.idle_full_frame_decimate = 2;
   EXPECT_TRUE(options.IsValid(&error));
+  options = TrackOptions();
+  options.temporal_options.region_min_speed_px = -1;
+  EXPECT_FALSE(options.IsValid(&error));
+  options.temporal_options = FastTemporalOptions();
+  EXPECT_TRUE(options.IsValid(&error)) << error;
 }
 
 // ---------------------------------------------------------------------------------------

@@ -165,6 +165,14 @@ struct TemporalOptions {
   // loss; the standard line take loses views at 0.25 (0.658 of visible views against 0.898
   // full-frame) and 0.4 (0.757): no one value serves both, so not used by default.
   double region_max_fraction = 0;
+  // A camera's region pass runs only while its tags move fast: the median over the tags
+  // followed (with a velocity) of their fastest corner's motion is at least this many px
+  // per frame (0: always). A subject that crosses the view fast brings new tags into it
+  // and outruns the predicted corners, and region passes find them; a slow one keeps its
+  // tags, and its newcomers are found by the next full-frame pass and searched backwards.
+  // Median speeds: standard line take 35 px/frame, human ring 1.4. Measured: see
+  // FastTemporalOptions.
+  double region_min_speed_px = 0;
   // The region passes find quads at this quad_decimate (0: DetectorOptions::quad_decimate).
   double region_decimate = 0;
   // The subject region also with quads found on the linearized frame (as
@@ -193,6 +201,15 @@ struct TemporalOptions {
   int backfill_frames = 30;
   bool IsValid(std::string* error) const;
 };
+
+// The fast preset (`track --fast`, `process --fast`, `muybridge_track_bench --fast`; meant
+// with DetectorOptions::fit_edges_linear, the filter on, and guided detection without
+// chasing, GuidedOptions::chase_frames 0): full-frame passes every 60 frames, idle ones
+// every 6 probed at quad_decimate 2, no subject region, no detector in per-tag crops
+// (FitKnownTag and flow follow tags), a region pass every 2 frames while the tags followed
+// move at least 8 px per frame, a 15 px flow window. Measured with muybridge_track_bench
+// --fast (see README's track paragraph for the figures).
+TemporalOptions FastTemporalOptions();
 
 struct TrackOptions {
   DetectorOptions detector;
