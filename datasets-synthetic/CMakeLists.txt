@@ -4,6 +4,7 @@ add_library(muybridge_synth
   src/scene_building.cc
   src/horse.cc
   src/human.cc
+  src/human_rom.cc
   src/rig.cc
   src/render.cc
   src/synthesize.cc

@@ -552,11 +552,8 @@ class Human {
   double base_height_ = 0;
 };
 
-// The smallest volume radius that keeps every body corner of the poses in the images of
-// an 8-camera ring (16:9 and 4:3), as horse.cc frames the horse.
-// Travelling, the volume is the body's, not its path's (the line rig lays its track along the
-// path and keeps volume_radius as the subject's size): the poses are framed with the root held
-// at its first horizontal position.
+}  // namespace
+
 void FrameVolume(std::vector<Eigen::VectorXd> poses, bool travel, Scene* scene) {
   if (travel)
     for (auto& q : poses) {
@@ -595,8 +592,6 @@ void FrameVolume(std::vector<Eigen::VectorXd> poses, bool travel, Scene* scene) 
   }
   scene->volume_radius = 1.03 * good;
 }
-
-}  // namespace
 
 HumanGaitInfo GaitInfo(HumanGait gait) {
   const Gait g = MakeGait(gait);

@@ -1,10 +1,12 @@
 // The human scenes (private to the module; scene.cc dispatches to them, the tests read
 // them): human-walk and human-run in closed form, or a BVH recording retargeted onto the
-// same skeleton. See human.cc for the proportions, the gait numbers and their sources.
+// same skeleton; human-rom, the same subject's range-of-motion trial (human_rom.cc). See human.cc
+// for the proportions, the gait numbers and their sources.
 #pragma once
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "muybridge/synth/synth.h"
 
@@ -37,5 +39,18 @@ Scene MakeHumanScene(HumanGait gait, bool travel);
 // start); true keeps the recorded path. Throws Error naming the file when it cannot be read or
 // lacks the joints it needs.
 Scene MakeHumanBvhScene(const std::string& name, const std::filesystem::path& bvh, bool travel);
+
+// The range-of-motion trial (human_rom.cc): the human-walk subject (the same skeleton, name
+// included, so that a take of each with the same --seed and --subject-error has the same
+// truth/subject.json) standing at the origin and moving every joint through most of its
+// limits, in every DOF, one leg at a time with the other foot planted. Periodic (period_s).
+Scene MakeHumanRomScene();
+
+// Frames the scene's volume for the poses: the centre of their bodies' extent and the
+// smallest radius that keeps every body corner in the images of an 8-camera ring (16:9 and
+// 4:3), as horse.cc frames the horse. Travelling, the volume is the body's, not its path's
+// (the line rig lays its track along the path and keeps volume_radius as the subject's size):
+// the poses are framed with the root held at its first horizontal position.
+void FrameVolume(std::vector<Eigen::VectorXd> poses, bool travel, Scene* scene);
 
 }  // namespace muybridge::synth

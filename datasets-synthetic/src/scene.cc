@@ -130,7 +130,7 @@ Scene MakeLegScene() {
 }  // namespace
 
 std::vector<std::string> AvailableScenes() {
-  return {"leg", "human-walk", "human-run", "horse-gallop"};
+  return {"leg", "human-walk", "human-run", "human-rom", "horse-gallop"};
 }
 
 Scene MakeScene(const std::string& name, const SceneOptions& options) {
@@ -142,6 +142,7 @@ Scene MakeScene(const std::string& name, const SceneOptions& options) {
   if (human && !options.bvh.empty()) return MakeHumanBvhScene(name, options.bvh, options.travel);
   if (name == "human-walk") return MakeHumanScene(HumanGait::kWalk, options.travel);
   if (name == "human-run") return MakeHumanScene(HumanGait::kRun, options.travel);
+  if (name == "human-rom") return MakeHumanRomScene();  // in place: no travel
   std::string list;
   for (const auto& n : AvailableScenes()) list += (list.empty() ? "" : ", ") + n;
   throw Error("unknown scene '" + name + "'; available: " + list);

@@ -3,11 +3,13 @@
 #include "../src/human.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <set>
@@ -391,6 +393,127 @@ TEST(HumanBvhTest, RingSeesEverySegmentOfTheCmuWalk) {
   const fs::path clip = BvhClip();
   if (clip.empty() || !fs::exists(clip)) GTEST_SKIP() << "no CMU clip at " << clip;
   ExpectEverySegmentSeen(MakeScene("human-walk", clip), 1.0, 0.35, "cmu_131_01");
+}
+
+// ---- The range-of-motion trial ---------------------------------------------------------
+
+// Per DOF after the root's 6, the share of its limit range that the poses at t = span·i/n,
+// i = 0..n, cover (max - min over the range's width); fails the test for a pose outside the
+// limits by more than 1e-9 rad.
+std::vector<double> CoveredShares(const Scene& scene, double span, int n) {
+  const ik::Skeleton& s = scene.subject;
+  const int nd = s.num_dofs();
+  Eigen::VectorXd lo = Eigen::VectorXd::Constant(nd, 1e9), hi = Eigen::VectorXd::Constant(nd, -1e9);
+  std::vector<ik::DofLimit> limits;
+  for (const auto& j : s.joints) limits.insert(limits.end(), j.limits.begin(), j.limits.end());
+  for (int i = 0; i <= n; ++i) {
+    const Eigen::VectorXd q = scene.pose_at(span * i / n);
+    for (int d = 6; d < nd; ++d) {
+      EXPECT_GE(q[d], limits[d - 3].lower - 1e-9) << s.DofNames()[d] << " at " << span * i / n;
+      EXPECT_LE(q[d], limits[d - 3].upper + 1e-9) << s.DofNames()[d] << " at " << span * i / n;
+    }
+    lo = lo.cwiseMin(q);
+    hi = hi.cwiseMax(q);
+    // No socket's middle Euler angle comes within 5° of ±90°, where its chart is singular
+    // (human_rom.cc, kMaxFlexion: there subject calibration stalled).
+    for (size_t j = 1; j < s.joints.size(); ++j)
+      if (s.joints[j].type == ik::JointType::kSocket) {
+        EXPECT_LT(std::abs(q[s.dof_offset(static_cast<int>(j)) + 1]), 85 * kDeg + 1e-9)
+            << s.joints[j].name << " at " << span * i / n;
+      }
+  }
+  std::vector<double> shares;
+  for (int d = 6; d < nd; ++d)
+    shares.push_back((hi[d] - lo[d]) / (limits[d - 3].upper - limits[d - 3].lower));
+  return shares;
+}
+
+// Every DOF of every joint moves through a large share of its limits, within them: over one
+// 3 s cycle at least 40 % of its range (most 50-90 %), but the neck's side bend and nod at
+// least 20 % (human_rom.cc keeps them small: 22 % and 24 %), and over the first 1.5 s (90
+// frames at 60 fps: the left leg's window) the same for every DOF but the right leg's. A still
+// pose covers 0 %.
+TEST(HumanRomTest, EveryDofMovesThroughMostOfItsRangeWithinTheLimits) {
+  const Scene scene = MakeScene("human-rom");
+  ASSERT_EQ(scene.period_s, 3.0);
+  const auto names = scene.subject.DofNames();
+  const auto cycle = CoveredShares(scene, 3.0, 600);
+  const auto first = CoveredShares(scene, 1.5, 300);
+  std::string table;
+  for (size_t d = 0; d < cycle.size(); ++d) {
+    const std::string& name = names[d + 6];
+    table += " " + name + " " + std::to_string(cycle[d]).substr(0, 4) + "/" +
+             std::to_string(first[d]).substr(0, 4);
+    const double least = name == "neck.z" || name == "neck.x" ? 0.20 : 0.40;
+    EXPECT_GE(cycle[d], least) << name;
+    bool right_leg = false;
+    for (const char* j : {"hip_r.", "knee_r.", "ankle_r.", "toe_r."})
+      right_leg = right_leg || name.rfind(j, 0) == 0;
+    if (!right_leg) {
+      EXPECT_GE(first[d], least) << name << " in the first 1.5 s";
+    }
+  }
+  std::cout << "human-rom share of each DOF's range, cycle/first 1.5 s:" << table << "\n";
+}
+
+// One foot stays planted while the other leg moves: the standing foot's frame does not move
+// (1e-9 m) and its sole stays at 1 mm; the moving foot never goes below the ground, and it
+// rises at least 10 cm in its window. The pelvis stays still.
+TEST(HumanRomTest, OneFootStaysPlantedWhileTheOtherMovesAboveTheGround) {
+  const Scene scene = MakeScene("human-rom");
+  const ik::Skeleton& s = scene.subject;
+  const int ankle[2] = {s.Find("ankle_l"), s.Find("ankle_r")},
+            toe[2] = {s.Find("toe_l"), s.Find("toe_r")};
+  const auto rest = ik::ComputeWorldFrames(s, scene.pose_at(0));
+  double rise[2] = {0, 0};
+  for (int i = 0; i <= 600; ++i) {
+    const double t = 3.0 * i / 600;
+    const Eigen::VectorXd q = scene.pose_at(t);
+    EXPECT_NEAR((q.head(6) - scene.pose_at(0).head(6)).norm(), 0, 1e-12) << t;
+    const auto frames = ik::ComputeWorldFrames(s, q);
+    const int moving = t < 1.5 ? 0 : 1, standing = 1 - moving;
+    const int a = ankle[standing];
+    EXPECT_NEAR((frames[a].p - rest[a].p).norm(), 0, 1e-9) << t;
+    EXPECT_NEAR(Lowest(frames, s, a), 0.001, 1e-9) << t;
+    const double low = std::min(Lowest(frames, s, ankle[moving]), Lowest(frames, s, toe[moving]));
+    EXPECT_GE(low, 0.001 - 1e-9) << t;
+    rise[moving] = std::max(rise[moving], low - 0.001);
+  }
+  EXPECT_GE(rise[0], 0.10);
+  EXPECT_GE(rise[1], 0.10);
+}
+
+// The trial films human-walk's subject: the same skeleton, name included (so that a take of
+// each with the same --seed and --subject-error has the same truth/subject.json), and the
+// same perturbed subject.
+TEST(HumanRomTest, FilmsTheSubjectOfHumanWalk) {
+  const fs::path dir = fs::temp_directory_path() / ("human_rom_test_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const ik::Skeleton walk = MakeScene("human-walk").subject, rom = MakeScene("human-rom").subject;
+  ik::WriteSubject(dir / "walk.json", PerturbSubject(walk, 10, 0));
+  ik::WriteSubject(dir / "rom.json", PerturbSubject(rom, 10, 0));
+  auto slurp = [](const fs::path& p) {
+    std::ifstream in(p);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  };
+  EXPECT_FALSE(slurp(dir / "walk.json").empty());
+  EXPECT_EQ(slurp(dir / "walk.json"), slurp(dir / "rom.json"));
+  fs::remove_all(dir);
+}
+
+// The ring sees every segment of the trial but the neck, arms overhead and legs lifted
+// included, with two cameras (tags of 18 px and within 70°, as above) in at least 75 % of 8
+// frames over the cycle. The neck's 7 cm tags are the exception (2 frames in 8; the walk's
+// 8 of 8): the ring stands farther off for the trial's reach (volume radius 1.11 m against
+// 0.96 m), so they are about 16-21 px across against the walk's 23, and the head, the chest
+// and the clavicle pads cover them as the head nods and the shoulders shrug.
+TEST(HumanRomTest, RingSeesEverySegmentWithTwoCameras) {
+  const auto fractions = TwoCameraFractions(MakeScene("human-rom"), 3.0, 8);
+  std::string table;
+  for (const auto& [name, f] : fractions) table += " " + name + " " + std::to_string(f);
+  for (const auto& [name, f] : fractions)
+    EXPECT_GE(f, name == "neck" ? 0.25 : 0.75) << name << table;
+  std::cout << "human-rom:" << table << "\n";
 }
 
 }  // namespace

@@ -610,7 +610,9 @@ TEST(SynthesizeTest, OptionsAreChecked) {
   EXPECT_TRUE(o.IsValid(&why)) << why;
   o.scene = "human-jog";
   EXPECT_FALSE(o.IsValid(&why));
-  EXPECT_EQ(why, "unknown scene 'human-jog'; available: leg, human-walk, human-run, horse-gallop");
+  EXPECT_EQ(why,
+            "unknown scene 'human-jog'; available: leg, human-walk, human-run, human-rom, "
+            "horse-gallop");
   o = Tiny("somewhere");
   o.rig = "muybridge-line";  // two cameras cannot make two lines of two
   EXPECT_FALSE(o.IsValid(&why));

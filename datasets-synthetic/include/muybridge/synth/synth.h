@@ -23,7 +23,7 @@
 namespace muybridge::synth {
 
 struct SynthOptions {
-  std::string scene = "horse-gallop";  // leg | human-walk | human-run | horse-gallop
+  std::string scene = "horse-gallop";  // leg | human-walk | human-run | human-rom | horse-gallop
   std::string rig = "ring";            // ring | muybridge-line
   int cameras = 8;
   int frames = 60;
@@ -103,7 +103,8 @@ struct SceneOptions {
   std::filesystem::path bvh;
 };
 
-// Scene names MakeScene knows: leg, human-walk, human-run, horse-gallop.
+// Scene names MakeScene knows: leg, human-walk, human-run, human-rom (a range-of-motion trial
+// of human-walk's subject), horse-gallop.
 std::vector<std::string> AvailableScenes();
 // Throws Error for an unknown scene name (or a BVH file that cannot be used).
 Scene MakeScene(const std::string& name, const SceneOptions& options);
