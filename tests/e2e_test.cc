@@ -2,6 +2,7 @@
 // figures against the foundation issue's acceptance thresholds; then feeds it bad input.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -328,6 +329,31 @@ TEST_F(EndToEnd, TemporalTrackingIsTheDefault) {
       0);
 }
 
+// `track --fast`: the fast preset (tracking::FastTemporalOptions) runs far fewer full-frame
+// passes than the default tracking (one every 60 frames, not 4) and still finds most views;
+// it refuses --full-frame-every, which the preset sets itself.
+TEST_F(EndToEnd, TrackFastRunsThePreset) {
+  const fs::path dir = kRoot / "track-fast";
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+  ASSERT_EQ(Muybridge("track '" + Take().string() + "' --fast --out '" + dir.string() + "'").code,
+            0);
+  const json fast = ReadJson(dir / "stages" / "track.json");
+  const json normal = ReadJson(Results() / "stages" / "track.json");
+  EXPECT_EQ(fast["fast"], true);
+  EXPECT_EQ(normal["fast"], false);
+  EXPECT_LT(fast["full_frame_passes"].get<long>(), normal["full_frame_passes"].get<long>());
+  // Most views still found (measured 0.99 of the default's detections on the acceptance
+  // takes; 0.8 allows for this short take).
+  EXPECT_GT(fast["detections"].get<double>(), 0.8 * normal["detections"].get<double>());
+  const CommandResult both =
+      Muybridge("track '" + Take().string() + "' --fast --full-frame-every 4 --out '" +
+                dir.string() + "-both'");
+  EXPECT_NE(both.code, 0);
+  EXPECT_EQ(CountLines(both.err), 1) << both.err;
+  EXPECT_FALSE(fs::exists(dir.string() + "-both"));
+}
+
 // Cameras out of sync, simulated on a copy of the take: cam01's video starts 2 frames late
 // (its frame i shows truth frame i + 2) and cam03's 1 frame early (its frame i shows truth
 // frame i - 1; its first frame repeated). The track stage finds both offsets exactly and
@@ -623,6 +649,88 @@ TEST_F(EndToEnd, ProcessCalibratesASubjectTheTemplateDoesNotFit) {
   const json r = ReadJson(out / "longer-template" / "report.json");
   EXPECT_EQ(r["ik"]["subject"], "calibrate");
   EXPECT_GE(r["ik"]["solved_fraction"].get<double>(), 0.99);
+}
+
+// `solve --subject FILE` solves with a subject.json calibrated elsewhere (here: process's own
+// calibration of this take, with the knee 3 % longer so that a re-calibration would show) as
+// it is: DIR/subject.json is that file's subject, the record names the file and holds no
+// calibration, and the report's lengths compare that subject with truth/subject.json.
+TEST_F(EndToEnd, SolveWithASubjectFileUsesItAsItIs) {
+  const fs::path dir = kRoot / "subject-file";
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+  fs::copy(Results(), dir, fs::copy_options::recursive);
+  json given = ReadJson(Results() / "subject.json");
+  json* knee = nullptr;
+  for (auto& j : given["joints"])
+    if (j["name"] == "knee") knee = &j;
+  ASSERT_NE(knee, nullptr);
+  for (auto& x : (*knee)["offset"]) x = x.get<double>() * 1.03;
+  const fs::path file = kRoot / "given-subject.json";
+  std::ofstream(file, std::ios::trunc) << given.dump(2);
+  const CommandResult r =
+      Muybridge("solve '" + dir.string() + "' --subject '" + file.string() + "'");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const json used = ReadJson(dir / "subject.json");
+  ASSERT_EQ(used["joints"].size(), given["joints"].size());
+  for (size_t j = 0; j < used["joints"].size(); ++j)
+    for (int a = 0; a < 3; ++a)  // as written (9+ significant digits)
+      EXPECT_NEAR(used["joints"][j]["offset"][a].get<double>(),
+                  given["joints"][j]["offset"][a].get<double>(), 1e-9)
+          << j;
+  const json rec = ReadJson(dir / "stages" / "solve.json");
+  EXPECT_EQ(rec["subject"], fs::absolute(file).lexically_normal().string());
+  EXPECT_TRUE(rec["subject_calibration"].is_null());
+  ASSERT_EQ(Muybridge("report '" + dir.string() + "'").code, 0);
+  const json ik = ReadJson(dir / "report.json")["ik"];
+  double truth_knee = 0, given_knee = 0;
+  const json truth = ReadJson(Take() / "truth" / "subject.json");
+  for (const auto& j : truth["joints"])
+    if (j["name"] == "knee")
+      for (const auto& x : j["offset"]) truth_knee += x.get<double>() * x.get<double>();
+  for (const auto& x : (*knee)["offset"]) given_knee += x.get<double>() * x.get<double>();
+  EXPECT_NEAR(ik["per_segment_length_error_pct"]["knee"].get<double>(),
+              100 * std::abs(std::sqrt(given_knee) - std::sqrt(truth_knee)) / std::sqrt(truth_knee),
+              1e-6);
+  EXPECT_GE(ik["solved_fraction"].get<double>(), 0.99);
+}
+
+// A --subject FILE that is missing, is not JSON, or whose tags are not the take's stops
+// `solve` with a one-line error naming the file and leaves the results as they were;
+// `process` refuses a missing or unreadable file before running any take.
+TEST_F(EndToEnd, SolveRefusesABadSubjectFile) {
+  const fs::path dir = kRoot / "subject-file-bad";
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+  fs::copy(Results(), dir, fs::copy_options::recursive);
+  const std::string motion = Slurp(dir / "motion.csv"), subject = Slurp(dir / "subject.json");
+  const fs::path missing = kRoot / "no-such-subject.json", garbage = kRoot / "garbage-subject.json",
+                 other_tag = kRoot / "other-tag-subject.json";
+  std::ofstream(garbage, std::ios::trunc) << "{\"joints\": [";
+  json s = ReadJson(Results() / "subject.json");
+  s["markers"][0]["tag"] = 999;
+  std::ofstream(other_tag, std::ios::trunc) << s.dump(2);
+  for (const fs::path& file : {missing, garbage, other_tag}) {
+    const CommandResult r =
+        Muybridge("solve '" + dir.string() + "' --subject '" + file.string() + "'");
+    EXPECT_NE(r.code, 0) << file;
+    EXPECT_EQ(CountLines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find(file.filename().string()), std::string::npos) << r.err;
+    EXPECT_EQ(Slurp(dir / "motion.csv"), motion) << file;
+    EXPECT_EQ(Slurp(dir / "subject.json"), subject) << file;
+    EXPECT_FALSE(HasTemporaries(dir));
+    if (file == other_tag) {
+      EXPECT_NE(r.err.find("tag 999"), std::string::npos) << r.err;
+    }
+  }
+  const fs::path out = kRoot / "subject-file-process";
+  fs::remove_all(out, ec);
+  const CommandResult p = Muybridge("process '" + Take().string() + "' --out '" + out.string() +
+                                    "' --subject '" + missing.string() + "'");
+  EXPECT_NE(p.code, 0);
+  EXPECT_EQ(CountLines(p.err), 1) << p.err;
+  EXPECT_NE(p.err.find(missing.filename().string()), std::string::npos) << p.err;
+  EXPECT_FALSE(fs::exists(out / "take"));
 }
 
 }  // namespace

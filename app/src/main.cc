@@ -11,6 +11,7 @@
 #include "muybridge/synth/synth.h"
 #include "pipeline.h"
 #include "retarget_stage.h"
+#include "subject_stage.h"
 
 #ifndef MUYBRIDGE_VERSION
 #define MUYBRIDGE_VERSION "0.0.0"
@@ -138,10 +139,14 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   track->add_flag("--full-frame", track_opt.full_frame,
                   "detect on every whole frame instead of temporal tracking (slower)");
+  auto* track_fast = track->add_flag(
+      "--fast", track_opt.fast,
+      "temporal tracking with the fast preset (about 3x less detection CPU; README: track)");
   track
       ->add_option("--full-frame-every", track_opt.full_frame_every,
                    "temporal tracking: a full-frame pass at least every N frames")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->excludes(track_fast);
   track
       ->add_option("--max-offset", track_opt.max_offset,
                    "search per-camera frame offsets within +-N frames (0: cameras in sync)")
@@ -180,7 +185,9 @@ int main(int argc, char** argv) {
       ->add_option(
           "--subject", solve_opt.subject,
           "template (use DIR/inputs/subject.json as it is; default) | calibrate (estimate segment "
-          "lengths and marker placements from the take first -> DIR/subject.json)")
+          "lengths and marker placements from the take first -> DIR/subject.json) | FILE (a "
+          "subject.json calibrated from another take of the subject, e.g. a human-rom trial, "
+          "used as it is -> DIR/subject.json)")
       ->capture_default_str();
   solve
       ->add_option(
@@ -235,6 +242,8 @@ int main(int argc, char** argv) {
   proc->add_option("TAKE", takes, "take folders, or folders that hold take folders")->required();
   proc->add_option("--out", proc_out, "output folder")->capture_default_str();
   proc->add_option("--jobs", proc_opt.jobs, "takes processed in parallel")->capture_default_str();
+  proc->add_flag("--fast", proc_opt.fast_tracking,
+                 "track with the fast preset (`track --fast`; README: track)");
   auto* proc_target =
       proc->add_option("--target", proc_opt.target,
                        "retarget each take onto this character (.glb/.gltf, .bvh, subject .json)");
@@ -244,8 +253,9 @@ int main(int argc, char** argv) {
   proc->add_option("--subject", proc_opt.subject,
                    "calibrate (estimate the subject's segment lengths and marker placements "
                    "from the take, then solve; default) | template (solve with the take's "
-                   "subject.json; calibrate only if it fits under 90 % of the frames)")
-      ->check(CLI::IsMember({"calibrate", "template"}))
+                   "subject.json; calibrate only if it fits under 90 % of the frames) | FILE (a "
+                   "subject.json calibrated from another take, e.g. a human-rom trial, used as "
+                   "it is for every take)")
       ->capture_default_str();
 
   // inbetween
@@ -328,6 +338,10 @@ int main(int argc, char** argv) {
     } else if (*proc) {
       std::vector<fs::path> paths(takes.begin(), takes.end());
       proc_opt.out = proc_out;
+      // --subject FILE is read here first, so that a bad file stops before any take is run.
+      if (proc_opt.subject != "calibrate" && proc_opt.subject != "template") {
+        app::ReadSubjectFile(proc_opt.subject);
+      }
       const int failed = app::RunProcess(paths, proc_opt);
       std::cout << "summary: " << (fs::path(proc_out) / "summary.csv").string() << "\n";
       if (failed) {

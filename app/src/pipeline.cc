@@ -90,7 +90,11 @@ tracking::TrackOptions TrackerOptions(const TakeInfo& take, const ik::Skeleton& 
   topt.detector.fit_edges_linear = true;
   topt.filter.enabled = true;
   topt.temporal = !options.full_frame;
-  topt.temporal_options.full_frame_every = options.full_frame_every;
+  if (options.fast) {
+    topt.temporal_options = tracking::FastTemporalOptions();
+  } else {
+    topt.temporal_options.full_frame_every = options.full_frame_every;
+  }
   for (const auto& m : subject.markers) topt.accept_ids.insert(m.tag_id);
   return topt;
 }
@@ -158,6 +162,7 @@ void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOpt
   if (!options.full_frame && options.guided_rounds > 0) {
     tracking::GuidedOptions gopt;
     gopt.rounds = options.guided_rounds;
+    if (options.fast) gopt.chase_frames = 0;
     obs = tracking::GuidedDetect(rig, video_dir, take.cameras, obs, offsets, topt, gopt, &guided);
     if (num_frames > 0) {
       obs.erase(
@@ -226,6 +231,7 @@ void RunTrack(const fs::path& take_dir, const fs::path& dir, const TrackStageOpt
                     {"threads", options.threads},
                     {"transfer", options.transfer},
                     {"mode", options.full_frame ? "full-frame" : "temporal"},
+                    {"fast", options.fast && !options.full_frame},
                     {"sync", sync_rec}});
 }
 
@@ -295,8 +301,8 @@ bool SolveStageOptions::IsValid(std::string* error) const {
     *error = "--fit 2d needs --solver ceres";
     return false;
   }
-  if (subject != "calibrate" && subject != "template") {
-    *error = "--subject must be 'calibrate' or 'template'";
+  if (subject.empty()) {  // else calibrate, template or a subject.json (RunSolve reads it)
+    *error = "--subject must be 'calibrate', 'template' or a subject.json";
     return false;
   }
   return true;
@@ -318,15 +324,23 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   const int frames = source.value("frames", 0);
   const auto per_frame = ReadMarkerFrames(dir / "markers3d.csv", templ, frames);
 
-  // The subject: estimated from the take, or the template as it is.
+  // The subject: estimated from the take, the template as it is, or a subject.json given
+  // (calibrated from another take of the subject), checked against the template and used as
+  // it is. The stage record keeps the file's absolute path as `subject`, so that a re-solve
+  // (model-guided detection) reads the same file.
   const auto t_subject = std::chrono::steady_clock::now();
   ik::Skeleton subject = templ;
   json subject_record = nullptr;
+  std::string subject_used = options.subject;
+  const bool subject_file = options.subject != "calibrate" && options.subject != "template";
   if (options.subject == "calibrate") {
     ik::SubjectCalibrationSummary cal;
     subject = EstimateSubject(templ, per_frame, &cal);
     subject_record = SubjectCalibrationReport(templ, subject, cal, nullptr);
     subject_record["wall_s"] = Seconds(t_subject);
+  } else if (subject_file) {
+    subject = ReadMatchingSubject(options.subject, templ);
+    subject_used = fs::absolute(options.subject).lexically_normal().string();
   }
   const double subject_s = Seconds(t_subject);
 
@@ -388,7 +402,7 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   }
   // DIR/subject.json is the subject of motion.csv: written first, and removed when this solve
   // used the template, so that later stages never pair a motion with another subject.
-  if (options.subject == "calibrate") {
+  if (options.subject != "template") {
     ik::WriteSubject(dir / "subject.json", subject);
   } else {
     std::error_code ec;
@@ -410,7 +424,7 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
        {"solver", options.solver},
        // gradient descent fits the markers only (it has no ray residuals)
        {"fit", options.fit == "hybrid" && options.solver != "ceres" ? "markers" : options.fit},
-       {"subject", options.subject},
+       {"subject", subject_used},
        {"subject_calibration", subject_record},
        {"subject_s", subject_s},
        {"smooth", options.smooth},

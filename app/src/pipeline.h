@@ -26,6 +26,10 @@ struct TrackStageOptions {
   // Temporal tracking: a full-frame detection pass at least every this many frames (tags
   // entering a view are found by these passes).
   int full_frame_every = 4;
+  // Temporal tracking with the fast preset (tracking::FastTemporalOptions, full_frame_every
+  // then 60 whatever the field above says) and guided detection without chasing
+  // (`track --fast`, `process --fast`; README's track paragraph has the figures).
+  bool fast = false;
   // Temporal tracking: rounds of multi-view guided detection after the frame offsets
   // (tracking/guided.h: a tag triangulated from the cameras that found it is projected into
   // those that did not and read there by its known code; 0: off). Measured on the horse ring
@@ -70,7 +74,10 @@ struct SolveStageOptions {
   // calibrate: estimate the subject's segment lengths and marker placements from the take
   // (ik/subject_calibration.h), write it to DIR/subject.json, then solve with it fixed;
   // template: solve with DIR/inputs/subject.json as it is (the default of `solve`; `process`
-  // calibrates by default, ProcessOptions::subject).
+  // calibrates by default, ProcessOptions::subject); any other value: the path of a
+  // subject.json (e.g. RESULTS/subject.json of a range-of-motion take solved with calibrate)
+  // with the template's joints and tags (ReadMatchingSubject), used as it is and written to
+  // DIR/subject.json; stages/solve.json records its absolute path as `subject`.
   std::string subject = "template";
   // on: the per-frame solve, then the sliding-window smoothing (ik/smoothing.h). Off by
   // default: on the horse take the per-frame solve was the more accurate (smoothing.h).
@@ -111,8 +118,10 @@ struct ProcessOptions {
   // placements estimated from the take; template: solve with the take's subject.json, and
   // calibrate only when it fits fewer than 90 % of the frames. Where the template is exact
   // calibration costs 0.01-0.08° (demo 0.135 -> 0.149°, standard take 0.155 -> 0.177°,
-  // human-walk ring 0.188 -> 0.270°); a subject 10 % off is unsolvable without it.
+  // human-walk ring 0.188 -> 0.270°); a subject 10 % off is unsolvable without it. Any other
+  // value: a subject.json solved with as it is (SolveStageOptions::subject), no calibration.
   std::string subject = "calibrate";
+  bool fast_tracking = false;  // track with TrackStageOptions::fast (`process --fast`)
 };
 // Every stage for each take; DIR/summary.csv and DIR/summary.html. Returns the number of
 // takes that failed. `inputs` are take folders or folders holding take folders.

@@ -92,6 +92,7 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
       try {
         TrackStageOptions topt;
         topt.threads = threads_per_take;
+        topt.fast = options.fast_tracking;
         fs::path cameras_json;
         std::error_code fec;
         if (!fs::exists(take / "cameras.json", fec)) {
@@ -130,6 +131,11 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
             say(tag + ": solve: " + e.what() + "; solving with the template");
             RunSolve(dir, SolveStageOptions{});
           }
+        } else if (options.subject != "template") {
+          // A subject calibrated from another take (a range-of-motion trial), as it is.
+          SolveStageOptions given;
+          given.subject = options.subject;
+          RunSolve(dir, given);
         } else {
           RunSolve(dir, SolveStageOptions{});
           // A subject that the template fits in under 90 % of the frames differs from it:

@@ -80,7 +80,50 @@ ik::Skeleton EstimateSubject(const ik::Skeleton& templ,
   const auto first = ik::SolveSequence(templ, *solver, markers, nullptr);
   std::vector<Eigen::VectorXd> poses;
   for (const auto& r : first) poses.push_back(r.flagged ? Eigen::VectorXd() : r.pose);
-  return ik::CalibrateSubject(templ, markers, poses, ik::SubjectCalibrationOptions{}, summary);
+  ik::SubjectCalibrationOptions options;
+  // The human's 9 cm neck -> head offset is estimated (the default 0.1 m held it at the
+  // template's; a range-of-motion trial decides it: 0.18 % off on noiseless markers of the
+  // human-rom trial, 5.1 % held). The horse's 5 cm trunk -> thorax, which ran to max_scale
+  // alone, stays held.
+  options.min_length_m = 0.06;
+  return ik::CalibrateSubject(templ, markers, poses, options, summary);
+}
+
+ik::Skeleton ReadSubjectFile(const fs::path& file) {
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec))
+    throw Error(file,
+                "no such subject file (--subject takes calibrate, template or a subject.json)");
+  return ik::ReadSubject(file);  // throws naming the file
+}
+
+ik::Skeleton ReadMatchingSubject(const fs::path& file, const ik::Skeleton& take_subject) {
+  const ik::Skeleton s = ReadSubjectFile(file);
+  auto mismatch = [&](const std::string& what) {
+    throw Error(file, what + " (the take's subject.json: " + take_subject.name +
+                          "); --subject FILE needs the same skeleton and tags");
+  };
+  auto same_count = [&](size_t here, size_t there, const char* what) {
+    if (here != there)
+      mismatch(std::to_string(here) + " " + what + " against " + std::to_string(there));
+  };
+  same_count(s.joints.size(), take_subject.joints.size(), "joints");
+  same_count(s.markers.size(), take_subject.markers.size(), "tags");
+  for (size_t j = 0; j < s.joints.size(); ++j) {
+    const ik::Joint &a = s.joints[j], &b = take_subject.joints[j];
+    if (a.name != b.name || a.parent != b.parent || a.type != b.type || a.order != b.order ||
+        (a.type == ik::JointType::kHinge && !a.axis.isApprox(b.axis, 1e-9)))
+      mismatch("joint " + std::to_string(j) + " '" + a.name + "' differs from '" + b.name +
+               "' in name, parent, type, order or axis");
+  }
+  for (size_t m = 0; m < s.markers.size(); ++m) {
+    const ik::Marker &a = s.markers[m], &b = take_subject.markers[m];
+    if (a.tag_id != b.tag_id || a.segment != b.segment || std::abs(a.size - b.size) > 1e-9)
+      mismatch("tag " + std::to_string(a.tag_id) + " (number " + std::to_string(m) +
+               " of the list) differs from tag " + std::to_string(b.tag_id) +
+               " in id, segment or size");
+  }
+  return s;
 }
 
 json SubjectCalibrationReport(const ik::Skeleton& templ, const ik::Skeleton& found,

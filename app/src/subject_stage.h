@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <string>
 #include <vector>
 
 #include "muybridge/capture/camera.h"
@@ -39,6 +40,17 @@ std::vector<ik::FrameResult> SolveFit2d(const ik::Skeleton& subject, const Rig& 
 ik::Skeleton EstimateSubject(const ik::Skeleton& templ,
                              const std::vector<ik::FrameObservations>& markers,
                              ik::SubjectCalibrationSummary* summary);
+
+// The subject.json of `--subject FILE`; throws Error naming `file` when it is missing or
+// cannot be read as a subject.
+ik::Skeleton ReadSubjectFile(const std::filesystem::path& file);
+// `solve --subject FILE`: the subject.json at `file` (calibrated from another take of the same
+// subject, e.g. a range-of-motion trial), to be used as the take's subject as it is. It must
+// have the take subject's skeleton (joint names, parents, types, Euler orders and hinge axes)
+// and tags (ids, sizes and segments, in the same order); its lengths and marker placements
+// may differ. Throws Error naming `file` and the first difference (or why it cannot be read).
+ik::Skeleton ReadMatchingSubject(const std::filesystem::path& file,
+                                 const ik::Skeleton& take_subject);
 
 // {"frames_used", "iterations", "cost_before", "cost_after", "joints": {name: {"scale",
 // "template_m", "found_m", "sigma_pct" (the scale's standard deviation), "observable" (the
