@@ -4,12 +4,22 @@
 // little: their lengths are left to the priors). Real labs calibrate the subject from such a
 // trial and then solve the other takes with that subject fixed.
 //
-// One cycle lasts kPeriod = 3 s:
-//  - Trunk, neck, head and both arms move all the time, each DOF a sinusoid over a share of
-//    its limits (kTrunk, kArm), at 2, 3 or 4 cycles per 3 s (periods 1.5, 1 and 0.75 s), so that
-//    the first 1.5 s already covers every one of them; the shoulder's abduction and flexion
-//    share a frequency a quarter period apart (circumduction), the right arm runs half a
-//    period behind the left.
+// One cycle lasts kPeriod = 3 s, a window of 1.5 s per leg. Each window is sequenced:
+//  - The head phase (its first kHeadPhase = 40 %, 0.6 s): the neck and head move (kHead, up to
+//    about half the neck's limits and 80 % of the head's) while the arms rest low, the
+//    clavicles neutral and the trunk still, so that the neck's 7 cm tags, the ring's smallest,
+//    stay in view (the chest box, the clavicle pads and the head box cover them otherwise).
+//  - Then the trunk and both arms: each DOF a sinusoid over a share of its limits (kTrunk,
+//    kArm) at 2, 3 or 4 cycles per 3 s, the arms' first half cycle sped up to fit the phase;
+//    the shoulder's abduction and flexion share a frequency a quarter period apart
+//    (circumduction), the right arm runs half a period behind the left. Phases fade in and
+//    out (kRamp), so each window alone covers every DOF but the other leg's.
+//  Measured on the ROM take (ring 8 cameras, realistic, 90 frames, subject 10 % off, seed 0),
+//  the worst length errors: everything moving at once (neck at a quarter of its limits, nod
+//  ±28°): head 1.32 %, chest 0.75 %; sequenced with the trunk moving in the second phase only:
+//  chest 1.30 %, neck and clavicle offsets 1.26 %; with the trunk moving all the time: head
+//  1.83 %; with the trunk moving but for the head phase (kept): chest 0.49 %, knee 0.37 %,
+//  head 0.27 %.
 //  - The left leg moves during the first half (the right foot planted), the right leg during
 //    the second (the left planted): from standing, the thigh lifts forwards with the knee bent,
 //    then the hip flexes, abducts and rotates, the knee bends and the ankle and toes move in
@@ -22,6 +32,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <limits>
 #include <memory>
 
@@ -55,19 +66,15 @@ constexpr Wave kTrunk[] = {
     {"chest", 0, -14, 14, 4, 2.6, false},  // (±20)
     {"chest", 1, -12, 22, 3, 4.1, false},  // (-20..30)
     {"chest", 2, -22, 22, 2, 5.0, false},  // (±30)
-    // The neck bends and nods little (a quarter of its limits): its 7 cm tags are the ring's
-    // smallest, and the chest box, the clavicle pads and the head box cover them as it moves.
-    // The head's nod, which alone places the 9 cm neck -> head offset (the turn is about it),
-    // goes further. Measured on the ROM take (90 frames, subject 10 % off, seed 0), the head's
-    // length error: neck at half its limits and nod ±20°: 2.87 %; neck at a quarter: 1.85 %;
-    // and nod ±28°: 1.32 % (every other length within 0.75 %); nod ±35°: 1.51 %; with the
-    // clavicles moving less as well (elevation -6..14°, protraction ±8°): 1.03 %, but the
-    // lumbar 1.18 % and the thorax's offsets 1.02 %.
-    {"neck", 0, -8, 8, 4, 0.4, false},    // (±35)
-    {"neck", 1, -10, 12, 2, 2.2, false},  // nod (-40..50)
-    {"neck", 2, -42, 42, 3, 3.3, false},  // turn (±60)
-    {"head", 0, -28, 28, 4, 1.2, false},  // nod (±40)
-    {"head", 1, -50, 50, 2, 4.4, false},  // turn (±70)
+};
+// The neck and head, in the head phase (kHeadPhase below); cycles per head phase. The head's
+// nod alone places the 9 cm neck -> head offset (the turn is about it).
+constexpr Wave kHead[] = {
+    {"neck", 0, -16, 16, 1.5, 0.4, false},  // side bend (±35)
+    {"neck", 1, -20, 25, 1, 2.2, false},    // nod (-40..50)
+    {"neck", 2, -42, 42, 1, 3.3, false},    // turn (±60)
+    {"head", 0, -32, 32, 2, 1.2, false},    // nod (±40)
+    {"head", 1, -50, 50, 1.5, 4.4, false},  // turn (±70)
 };
 constexpr Wave kArm[] = {
     {"clavicle", 0, -10, 22, 3, 0.3, true},      // elevation (left -15..30)
@@ -79,6 +86,12 @@ constexpr Wave kArm[] = {
     {"wrist", 0, -50, 50, 4, 0.8, false},        // flexion (±70)
     {"wrist", 1, -18, 26, 3, 5.2, true},         // deviation (left -25..35)
 };
+
+// The arms' pose while the head moves (degrees, per kArm entry): low at the sides, the
+// clavicles neutral.
+constexpr double kArmRest[] = {0, 0, 10, 0, 0, 10, 0, 0};
+// The share of each leg's window (1.5 s) given to the head phase.
+constexpr double kHeadPhase = 0.4;
 
 // The moving leg over its window (u from 0 to 1), on top of the lift (Leg() below); the
 // oscillations fade in and out with the square of the lift envelope.
@@ -111,6 +124,10 @@ double Smooth(double s) {
   return s * s * (3 - 2 * s);
 }
 
+// A phase's envelope over its fraction s: 0 outside [0, 1], rising and falling over kRamp.
+constexpr double kRamp = 0.15;
+double Envelope(double s) { return Smooth(s / kRamp) * Smooth((1 - s) / kRamp); }
+
 class HumanRom {
  public:
   HumanRom() : s_(HumanSkeleton("human-walk")) {
@@ -125,11 +142,20 @@ class HumanRom {
     Eigen::VectorXd q = Eigen::VectorXd::Zero(s_.num_dofs());
     q[1] = pelvis_height_;
     const double c = t / kPeriod;  // cycles done
-    for (const Wave& w : kTrunk) q[Dof(w.joint, w.axis)] = Value(w, c);
+    // Each leg's window (half a cycle) starts with the head phase, then the arms move (their
+    // waves' first half cycle, sped up to fit); the trunk moves but for the head phase.
+    const double u = 2 * c - std::floor(2 * c);
+    const double head = Envelope(u / kHeadPhase),
+                 body = Envelope((u - kHeadPhase) / (1 - kHeadPhase));
+    const double cb = 0.5 * std::clamp((u - kHeadPhase) / (1 - kHeadPhase), 0.0, 1.0);
+    for (const Wave& w : kHead)
+      q[Dof(w.joint, w.axis)] = head * Value(w, std::min(u / kHeadPhase, 1.0));
+    for (const Wave& w : kTrunk) q[Dof(w.joint, w.axis)] = (1 - head) * Value(w, c);
     for (double side : {1.0, -1.0}) {
       const double lag = side > 0 ? 0.0 : 0.5;  // the right arm half a period behind
-      for (const Wave& w : kArm) {
-        const double v = Value(w, c - lag / w.cycles);
+      for (size_t i = 0; i < std::size(kArm); ++i) {
+        const Wave& w = kArm[i];
+        const double v = body * Value(w, cb - lag / w.cycles) + (1 - body) * kArmRest[i] * kDeg;
         q[Dof(w.joint, w.axis, side)] = w.mirrored ? side * v : v;
       }
     }

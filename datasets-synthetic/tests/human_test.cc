@@ -429,10 +429,9 @@ std::vector<double> CoveredShares(const Scene& scene, double span, int n) {
 }
 
 // Every DOF of every joint moves through a large share of its limits, within them: over one
-// 3 s cycle at least 40 % of its range (most 50-90 %), but the neck's side bend and nod at
-// least 20 % (human_rom.cc keeps them small: 22 % and 24 %), and over the first 1.5 s (90
-// frames at 60 fps: the left leg's window) the same for every DOF but the right leg's. A still
-// pose covers 0 %.
+// 3 s cycle at least 40 % of its range (most 55-80 %, the neck's side bend and nod 45 % and
+// 48 %), and over the first 1.5 s (90 frames at 60 fps: the left leg's window) the same for
+// every DOF but the right leg's. A still pose covers 0 %.
 TEST(HumanRomTest, EveryDofMovesThroughMostOfItsRangeWithinTheLimits) {
   const Scene scene = MakeScene("human-rom");
   ASSERT_EQ(scene.period_s, 3.0);
@@ -444,7 +443,7 @@ TEST(HumanRomTest, EveryDofMovesThroughMostOfItsRangeWithinTheLimits) {
     const std::string& name = names[d + 6];
     table += " " + name + " " + std::to_string(cycle[d]).substr(0, 4) + "/" +
              std::to_string(first[d]).substr(0, 4);
-    const double least = name == "neck.z" || name == "neck.x" ? 0.20 : 0.40;
+    const double least = 0.40;
     EXPECT_GE(cycle[d], least) << name;
     bool right_leg = false;
     for (const char* j : {"hip_r.", "knee_r.", "ankle_r.", "toe_r."})
@@ -501,18 +500,17 @@ TEST(HumanRomTest, FilmsTheSubjectOfHumanWalk) {
   fs::remove_all(dir);
 }
 
-// The ring sees every segment of the trial but the neck, arms overhead and legs lifted
-// included, with two cameras (tags of 18 px and within 70°, as above) in at least 75 % of 8
-// frames over the cycle. The neck's 7 cm tags are the exception (2 frames in 8; the walk's
-// 8 of 8): the ring stands farther off for the trial's reach (volume radius 1.11 m against
-// 0.96 m), so they are about 16-21 px across against the walk's 23, and the head, the chest
-// and the clavicle pads cover them as the head nods and the shoulders shrug.
+// The ring sees every segment of the trial, arms overhead and legs lifted included, with two
+// cameras (tags of 18 px and within 70°, as above) in at least 75 % of 8 frames over the cycle
+// (the left ankle and toes 7 of 8, every other segment 8 of 8). The neck's 7 cm tags too: with
+// everything moving at once, the head, the chest and the clavicle pads hid them from all but
+// one camera in 6 of 8 frames; the trial now moves the neck while the arms rest and the trunk
+// is still.
 TEST(HumanRomTest, RingSeesEverySegmentWithTwoCameras) {
   const auto fractions = TwoCameraFractions(MakeScene("human-rom"), 3.0, 8);
   std::string table;
   for (const auto& [name, f] : fractions) table += " " + name + " " + std::to_string(f);
-  for (const auto& [name, f] : fractions)
-    EXPECT_GE(f, name == "neck" ? 0.25 : 0.75) << name << table;
+  for (const auto& [name, f] : fractions) EXPECT_GE(f, 0.75) << name << table;
   std::cout << "human-rom:" << table << "\n";
 }
 
