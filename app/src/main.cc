@@ -339,7 +339,7 @@ int main(int argc, char** argv) {
       std::vector<fs::path> paths(takes.begin(), takes.end());
       proc_opt.out = proc_out;
       // --subject FILE is read here first, so that a bad file stops before any take is run.
-      if (proc_opt.subject != "calibrate" && proc_opt.subject != "template") {
+      if (app::IsSubjectFile(proc_opt.subject)) {
         app::ReadSubjectFile(proc_opt.subject);
       }
       const int failed = app::RunProcess(paths, proc_opt);

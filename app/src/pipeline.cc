@@ -332,7 +332,7 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   ik::Skeleton subject = templ;
   json subject_record = nullptr;
   std::string subject_used = options.subject;
-  const bool subject_file = options.subject != "calibrate" && options.subject != "template";
+  const bool subject_file = IsSubjectFile(options.subject);
   if (options.subject == "calibrate") {
     ik::SubjectCalibrationSummary cal;
     subject = EstimateSubject(templ, per_frame, &cal);

@@ -9,6 +9,7 @@
 #include "muybridge/capture/io.h"
 #include "pipeline.h"
 #include "retarget_stage.h"
+#include "subject_stage.h"
 
 namespace muybridge::app {
 namespace fs = std::filesystem;
@@ -131,7 +132,7 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
             say(tag + ": solve: " + e.what() + "; solving with the template");
             RunSolve(dir, SolveStageOptions{});
           }
-        } else if (options.subject != "template") {
+        } else if (IsSubjectFile(options.subject)) {
           // A subject calibrated from another take (a range-of-motion trial), as it is.
           SolveStageOptions given;
           given.subject = options.subject;

@@ -80,13 +80,7 @@ ik::Skeleton EstimateSubject(const ik::Skeleton& templ,
   const auto first = ik::SolveSequence(templ, *solver, markers, nullptr);
   std::vector<Eigen::VectorXd> poses;
   for (const auto& r : first) poses.push_back(r.flagged ? Eigen::VectorXd() : r.pose);
-  ik::SubjectCalibrationOptions options;
-  // The human's 9 cm neck -> head offset is estimated (the default 0.1 m held it at the
-  // template's; a range-of-motion trial decides it: 0.18 % off on noiseless markers of the
-  // human-rom trial, 5.1 % held). The horse's 5 cm trunk -> thorax, which ran to max_scale
-  // alone, stays held.
-  options.min_length_m = 0.06;
-  return ik::CalibrateSubject(templ, markers, poses, options, summary);
+  return ik::CalibrateSubject(templ, markers, poses, ik::SubjectCalibrationOptions{}, summary);
 }
 
 ik::Skeleton ReadSubjectFile(const fs::path& file) {

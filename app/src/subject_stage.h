@@ -41,6 +41,10 @@ ik::Skeleton EstimateSubject(const ik::Skeleton& templ,
                              const std::vector<ik::FrameObservations>& markers,
                              ik::SubjectCalibrationSummary* summary);
 
+// Whether a --subject value names a subject.json (neither "calibrate" nor "template").
+inline bool IsSubjectFile(const std::string& subject) {
+  return subject != "calibrate" && subject != "template";
+}
 // The subject.json of `--subject FILE`; throws Error naming `file` when it is missing or
 // cannot be read as a subject.
 ik::Skeleton ReadSubjectFile(const std::filesystem::path& file);

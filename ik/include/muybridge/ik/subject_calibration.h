@@ -68,8 +68,10 @@ struct SubjectCalibrationOptions {
   bool scale_marker_prior = false;
   double min_scale = 0.6, max_scale = 1.6;  // bounds of every length scale
   // A scale group whose offsets are all shorter than this (metres) keeps the template's
-  // length (alone, the horse's 5 cm trunk->thorax offset ran to max_scale, 47 % off).
-  double min_length_m = 0.1;
+  // length (alone, the horse's 5 cm trunk->thorax offset ran to max_scale, 47 % off). The
+  // human's 9 cm neck -> head is estimated (0.18 % off on noiseless markers of the human-rom
+  // trial; held at 0.1 m it stayed 5.1 % off).
+  double min_length_m = 0.06;
   bool estimate_uncertainty = true;  // length_sigma, length_observable
   double observable_ratio = 0.5;     // observable: priors' share of the variance < ratio²
   int max_iterations = 100;
