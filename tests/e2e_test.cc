@@ -733,4 +733,76 @@ TEST_F(EndToEnd, SolveRefusesABadSubjectFile) {
   EXPECT_FALSE(fs::exists(out / "take"));
 }
 
+// `process` (--subject auto) runs a take that take.json calls a range-of-motion trial first,
+// whatever its place, calibrates its subject, and solves the takes with the trial's
+// subject_id with that subject as it is; a later run finds the trial's results in --out;
+// --subject calibrate and a failed trial leave each take calibrating itself. (Two copies of
+// the leg take stand in for a trial and a walk of one person.)
+TEST_F(EndToEnd, ProcessPairsTakesWithTheirSubjectsTrial) {
+  const fs::path session = kRoot / "session", out = kRoot / "session-out";
+  std::error_code ec;
+  fs::remove_all(session, ec);
+  fs::remove_all(out, ec);
+  auto make_take = [&](const std::string& name, const std::string& id, bool trial) {
+    const fs::path dst = session / name;
+    fs::create_directories(session);
+    fs::copy(Take(), dst, fs::copy_options::recursive);
+    json info = ReadJson(dst / "take.json");
+    info["subject_id"] = id;
+    if (trial) info["trial"] = "range-of-motion";
+    std::ofstream(dst / "take.json", std::ios::trunc) << info.dump(2);
+    return dst;
+  };
+  const fs::path walk = make_take("walk", "person-1", false);
+  make_take("z-rom", "person-1", true);  // listed last, run first
+  make_take("other", "person-2", false);
+  const CommandResult r =
+      Muybridge("process '" + session.string() + "' --out '" + out.string() + "'");
+  ASSERT_EQ(r.code, 0) << r.out << r.err;
+  EXPECT_LT(r.out.find("z-rom: ok"), r.out.find("walk: track")) << r.out;
+  const std::string trial_subject =
+      fs::absolute(out / "z-rom" / "subject.json").lexically_normal().string();
+  const json trial_rec = ReadJson(out / "z-rom" / "stages" / "solve.json");
+  EXPECT_EQ(trial_rec["subject"], "calibrate");
+  const json walk_rec = ReadJson(out / "walk" / "stages" / "solve.json");
+  EXPECT_EQ(walk_rec["subject"], trial_subject);
+  EXPECT_EQ(walk_rec["subject_trial"], "z-rom");
+  EXPECT_TRUE(walk_rec["subject_calibration"].is_null());
+  EXPECT_EQ(ReadJson(out / "walk" / "subject.json"), ReadJson(out / "z-rom" / "subject.json"));
+  EXPECT_EQ(ReadJson(out / "walk" / "report.json")["ik"]["subject_trial"], "z-rom");
+  const json other_rec = ReadJson(out / "other" / "stages" / "solve.json");
+  EXPECT_EQ(other_rec["subject"], "calibrate");  // nobody's trial: calibrated from itself
+  EXPECT_TRUE(other_rec["subject_trial"].is_null());
+  const std::string summary = Slurp(out / "summary.csv");  // the order the takes were given
+  EXPECT_LT(summary.find("\nother,ok,"), summary.find("\nwalk,ok,")) << summary;
+  EXPECT_LT(summary.find("\nwalk,ok,"), summary.find("\nz-rom,ok,")) << summary;
+
+  // The walk alone, later: the trial's results already in --out are used.
+  fs::remove_all(out / "walk", ec);
+  ASSERT_EQ(Muybridge("process '" + walk.string() + "' --out '" + out.string() + "'").code, 0);
+  EXPECT_EQ(ReadJson(out / "walk" / "stages" / "solve.json")["subject_trial"], "z-rom");
+  // --subject calibrate: each take from itself.
+  ASSERT_EQ(
+      Muybridge("process '" + walk.string() + "' --out '" + out.string() + "' --subject calibrate")
+          .code,
+      0);
+  EXPECT_EQ(ReadJson(out / "walk" / "stages" / "solve.json")["subject"], "calibrate");
+  // A trial that fails: it is reported, and its subject's take calibrates itself.
+  const fs::path out2 = kRoot / "session-out2";
+  fs::remove_all(out2, ec);
+  fs::remove_all(session / "other", ec);
+  json info = ReadJson(session / "z-rom" / "take.json");
+  info["cameras"].push_back("no-such-camera");
+  std::ofstream(session / "z-rom" / "take.json", std::ios::trunc) << info.dump(2);
+  const CommandResult f =
+      Muybridge("process '" + session.string() + "' --out '" + out2.string() + "'");
+  EXPECT_NE(f.code, 0);
+  EXPECT_NE(Slurp(out2 / "summary.csv").find("\nz-rom,failed,"), std::string::npos);
+  EXPECT_EQ(ReadJson(out2 / "walk" / "stages" / "solve.json")["subject"], "calibrate");
+  // solve has no trials to pair with: auto is refused there, in one line.
+  const CommandResult s = Muybridge("solve '" + (out2 / "walk").string() + "' --subject auto");
+  EXPECT_NE(s.code, 0);
+  EXPECT_EQ(CountLines(s.err), 1) << s.err;
+}
+
 }  // namespace

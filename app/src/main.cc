@@ -251,11 +251,14 @@ int main(int argc, char** argv) {
                    "joint map for --target (default: a shipped map that fits)")
       ->needs(proc_target);
   proc->add_option("--subject", proc_opt.subject,
-                   "calibrate (estimate the subject's segment lengths and marker placements "
-                   "from the take, then solve; default) | template (solve with the take's "
-                   "subject.json; calibrate only if it fits under 90 % of the frames) | FILE (a "
-                   "subject.json calibrated from another take, e.g. a human-rom trial, used as "
-                   "it is for every take)")
+                   "auto (default: takes whose take.json says \"trial\": \"range-of-motion\" "
+                   "run first and calibrate their subject; a take with such a trial's "
+                   "subject_id, in this run or already in --out, is solved with its subject; "
+                   "others calibrate) | calibrate (estimate the subject's segment lengths and "
+                   "marker placements from each take itself, then solve) | template (solve with "
+                   "the take's subject.json; calibrate only if it fits under 90 % of the "
+                   "frames) | FILE (a subject.json calibrated from another take, e.g. a "
+                   "human-rom trial, used as it is for every take)")
       ->capture_default_str();
 
   // inbetween

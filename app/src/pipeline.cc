@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <fstream>
 #include <map>
 #include <set>
 #include <sstream>
@@ -301,8 +302,8 @@ bool SolveStageOptions::IsValid(std::string* error) const {
     *error = "--fit 2d needs --solver ceres";
     return false;
   }
-  if (subject.empty()) {  // else calibrate, template or a subject.json (RunSolve reads it)
-    *error = "--subject must be 'calibrate', 'template' or a subject.json";
+  if (subject.empty() || subject == "auto") {  // RunSolve reads a subject.json
+    *error = "--subject must be 'calibrate', 'template' or a subject.json ('auto' is process's)";
     return false;
   }
   return true;
@@ -425,6 +426,9 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
        // gradient descent fits the markers only (it has no ray residuals)
        {"fit", options.fit == "hybrid" && options.solver != "ceres" ? "markers" : options.fit},
        {"subject", subject_used},
+       {"subject_trial", subject_file && !options.subject_trial.empty()
+                             ? json(options.subject_trial)
+                             : json(nullptr)},
        {"subject_calibration", subject_record},
        {"subject_s", subject_s},
        {"smooth", options.smooth},
@@ -480,6 +484,8 @@ long RunModelGuided(const fs::path& dir, int threads) {
       solve.solver = solve_rec.value("solver", solve.solver);
       solve.fit = solve_rec.value("fit", solve.fit);
       solve.subject = solve_rec.value("subject", solve.subject);
+      if (solve_rec.value("subject_trial", json()).is_string())
+        solve.subject_trial = solve_rec["subject_trial"].get<std::string>();
       solve.smooth = solve_rec.value("smooth", solve.smooth);
     }
     RunTriangulate(dir);
@@ -537,6 +543,17 @@ std::vector<fs::path> FindTakes(const std::vector<fs::path>& inputs) {
     takes.insert(takes.end(), sub.begin(), sub.end());
   }
   return takes;
+}
+
+TakeSubject ReadTakeSubject(const fs::path& take_json) {
+  TakeSubject who;
+  std::ifstream in(take_json);
+  const json j = json::parse(in, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object()) return who;  // the take fails at `track`, which says why
+  if (j.contains("subject_id") && j["subject_id"].is_string())
+    who.id = j["subject_id"].get<std::string>();
+  who.calibration_trial = j.value("trial", json()) == json("range-of-motion");
+  return who;
 }
 
 }  // namespace muybridge::app

@@ -79,6 +79,10 @@ struct SolveStageOptions {
   // with the template's joints and tags (ReadMatchingSubject), used as it is and written to
   // DIR/subject.json; stages/solve.json records its absolute path as `subject`.
   std::string subject = "template";
+  // With a subject.json: the name of the range-of-motion trial it was calibrated from, when
+  // `process` paired the take with one (stages/solve.json `subject_trial`; report.json
+  // ik.subject_trial).
+  std::string subject_trial;
   // on: the per-frame solve, then the sliding-window smoothing (ik/smoothing.h). Off by
   // default: on the horse take the per-frame solve was the more accurate (smoothing.h).
   bool smooth = false;
@@ -114,13 +118,19 @@ struct ProcessOptions {
   // When not empty, each take's motion is retargeted onto this character (`retarget`).
   std::filesystem::path target;
   std::filesystem::path map;
-  // calibrate (the default): solve --subject calibrate, the subject's lengths and marker
-  // placements estimated from the take; template: solve with the take's subject.json, and
+  // auto (the default): a take that take.json calls a subject-calibration trial (`"trial":
+  // "range-of-motion"`) is calibrated from itself, and runs before the other takes; a take
+  // whose take.json `subject_id` is a trial's (in this run, or already in `out`) is solved
+  // with that trial's subject as it is (a walk does not move its trunk, neck and arms enough
+  // to place their joints: human walk 4.76 % worst length calibrated from itself, 0.49 % from
+  // its trial); any other take is calibrated from itself.
+  // calibrate: solve --subject calibrate, the subject's lengths and marker placements
+  // estimated from the take; template: solve with the take's subject.json, and
   // calibrate only when it fits fewer than 90 % of the frames. Where the template is exact
   // calibration costs 0.01-0.08° (demo 0.135 -> 0.149°, standard take 0.155 -> 0.177°,
   // human-walk ring 0.188 -> 0.270°); a subject 10 % off is unsolvable without it. Any other
   // value: a subject.json solved with as it is (SolveStageOptions::subject), no calibration.
-  std::string subject = "calibrate";
+  std::string subject = "auto";
   bool fast_tracking = false;  // track with TrackStageOptions::fast (`process --fast`)
 };
 // Every stage for each take; DIR/summary.csv and DIR/summary.html. Returns the number of
@@ -129,6 +139,15 @@ int RunProcess(const std::vector<std::filesystem::path>& inputs, const ProcessOp
 
 // The takes named by `inputs` (a folder with take.json, or its subfolders that have one).
 std::vector<std::filesystem::path> FindTakes(const std::vector<std::filesystem::path>& inputs);
+
+// Who a take films, from its take.json's optional keys: `subject_id` (takes of one person
+// share it; synth writes "<template>-seed<S>-error<P>") and `trial` ("range-of-motion": a
+// trial to calibrate that person's subject from). Empty/false when absent or unreadable.
+struct TakeSubject {
+  std::string id;
+  bool calibration_trial = false;
+};
+TakeSubject ReadTakeSubject(const std::filesystem::path& take_json);
 
 // Stage records.
 void WriteStageRecord(const std::filesystem::path& dir, const std::string& stage,

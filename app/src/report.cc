@@ -226,6 +226,8 @@ IkData IkFigures(const fs::path& dir, const fs::path& truth, int shift) {
     j["template_segment_length_error_max_pct"] = worst_template;
     j["per_segment_length_error_pct"] = per;
     j["subject"] = rec.is_object() ? rec.value("subject", "template") : "template";
+    if (rec.is_object() && rec.value("subject_trial", json()).is_string())
+      j["subject_trial"] = rec["subject_trial"];  // the range-of-motion trial `process` paired
   }
   d.truth = ik::ReadMotionCsv(truth / "motion.csv", truth_subject);
   Rms all;

@@ -41,9 +41,9 @@ ik::Skeleton EstimateSubject(const ik::Skeleton& templ,
                              const std::vector<ik::FrameObservations>& markers,
                              ik::SubjectCalibrationSummary* summary);
 
-// Whether a --subject value names a subject.json (neither "calibrate" nor "template").
+// Whether a --subject value names a subject.json (not "calibrate", "template" or "auto").
 inline bool IsSubjectFile(const std::string& subject) {
-  return subject != "calibrate" && subject != "template";
+  return subject != "calibrate" && subject != "template" && subject != "auto";
 }
 // The subject.json of `--subject FILE`; throws Error naming `file` when it is missing or
 // cannot be read as a subject.

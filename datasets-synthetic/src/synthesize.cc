@@ -342,6 +342,16 @@ void Synthesize(const SynthOptions& options, SynthSummary* summary) {
                 {"subject_error_pct", options.subject_error_pct},
                 {"exposure_s", video ? options.exposure_s : 0.0}};
     if (!options.bvh.empty()) info.raw["bvh"] = options.bvh.string();
+    // Who is filmed: takes of one template, seed and subject error film the same subject
+    // (human-rom's is human-walk's), and `process` pairs them with their range-of-motion trial.
+    std::string subject_id = template_subject.name;
+    if (options.subject_error_pct > 0) {
+      std::ostringstream id;
+      id << subject_id << "-seed" << options.seed << "-error" << options.subject_error_pct;
+      subject_id = id.str();
+    }
+    info.raw["subject_id"] = subject_id;
+    if (options.scene == "human-rom") info.raw["trial"] = "range-of-motion";
     WriteTakeInfo(tmp / "take.json", info);
     ik::WriteSubject(tmp / "subject.json", template_subject);
     if (!options.no_cameras) WriteRig(tmp / "cameras.json", rig);

@@ -544,6 +544,28 @@ TEST(SynthesizeTest, WritesTheTakeLayout) {
   EXPECT_TRUE(fs::exists(out / "take.json"));
 }
 
+// take.json names who is filmed (subject_id: one id per template, seed and subject error,
+// which decide the true subject) and marks a range-of-motion trial, so that `process` can
+// pair a take with its subject's trial.
+TEST(SynthesizeTest, TakeJsonNamesTheSubjectAndTheTrial) {
+  SynthOptions a = Tiny(TempDir("who_a")), b = Tiny(TempDir("who_b"));
+  b.subject_error_pct = 5;
+  Synthesize(a, nullptr);
+  Synthesize(b, nullptr);
+  const auto ja = ReadJsonFile(a.out / "take.json"), jb = ReadJsonFile(b.out / "take.json");
+  EXPECT_EQ(ja.at("subject_id"), "leg");  // the template itself, whatever the seed
+  EXPECT_EQ(jb.at("subject_id"), "leg-seed3-error5");
+  EXPECT_FALSE(ja.contains("trial"));
+  SynthOptions rom = Tiny(TempDir("who_rom"));
+  rom.scene = "human-rom";
+  rom.frames = 1;
+  rom.calib_frames = 0;
+  Synthesize(rom, nullptr);
+  const auto jr = ReadJsonFile(rom.out / "take.json");
+  EXPECT_EQ(jr.at("trial"), "range-of-motion");
+  EXPECT_EQ(jr.at("subject_id"), "human-walk");  // human-walk's subject
+}
+
 TEST(SynthesizeTest, SameSeedSameBytesWhateverTheThreads) {
   SynthOptions a = Tiny(TempDir("det_a")), b = Tiny(TempDir("det_b")), c = Tiny(TempDir("det_c"));
   a.threads = 1;
