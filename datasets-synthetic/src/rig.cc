@@ -31,6 +31,32 @@ std::string CameraName(int i) {
   return buf;
 }
 
+// Whether the radial model r_d = r (1 + k1 r² + k2 r⁴) (normalized radii) can be inverted
+// over the whole image: it reaches `corner_radius`, the distorted radius of the image's
+// farthest corner, while its slope is still at least kMinSlope, and the fixed-point iteration
+// that undistortion runs (cv::undistortPoints, 50 iterations in Camera::PixelsToNormalized)
+// converges there. A model that folds back inside the image has no ray for its corners:
+// seed 2's standard line take drew k1 = -0.17 at f = 699 px (a 94° diagonal field), where
+// r_d peaks below the corner, and the renderer refused the take. The slope floor is under
+// every lens that seed 0's takes drew (0.26 at worst).
+bool RadialModelCoversImage(double k1, double k2, double corner_radius) {
+  constexpr double kMinSlope = 0.25;
+  constexpr int kIterations = 50;
+  auto radial = [&](double r) { return 1 + k1 * r * r + k2 * r * r * r * r; };
+  double r = corner_radius;
+  for (int i = 0; i < kIterations; ++i) {
+    if (radial(r) <= 0) return false;
+    r = corner_radius / radial(r);
+  }
+  if (std::abs(r * radial(r) - corner_radius) > 1e-9 * corner_radius) return false;
+  constexpr int kSteps = 1000;
+  for (int i = 0; i <= kSteps; ++i) {
+    const double ri = r * i / kSteps, r2 = ri * ri;
+    if (1 + 3 * k1 * r2 + 5 * k2 * r2 * r2 < kMinSlope) return false;
+  }
+  return true;
+}
+
 // A camera with focal length fx (nominal), the principal point at the image centre
 // ((w-1)/2 in OpenCV's convention) off by up to ±0.5 % per camera, and the lens of `preset`
 // (MakeRig's comment), every draw from `rng`.
@@ -54,10 +80,21 @@ Camera MakeCamera(int index, int width, int height, double fx, const std::string
   cam.K(0, 0) = f;
   cam.K(1, 1) = f * (1 + lens.Uniform(-0.001, 0.001));
   if (preset == "realistic") {
-    const double k1 = -lens.Uniform(0.05, 0.20);
-    const double k2 = lens.Uniform(0.0, 0.4) * -k1;
+    double k1 = -lens.Uniform(0.05, 0.20);
+    double k2 = lens.Uniform(0.0, 0.4) * -k1;
     const double p1 = lens.Uniform(-5e-4, 5e-4);
     const double p2 = lens.Uniform(-5e-4, 5e-4);
+    // A wide field (the line rig's) takes less distortion than the draw where the model
+    // would fold back inside the image: both coefficients shrink until it does not.
+    double corner_radius = 0;
+    for (double x : {-0.5, width - 0.5})
+      for (double y : {-0.5, height - 0.5})
+        corner_radius = std::max(corner_radius, std::hypot((x - cam.K(0, 2)) / cam.K(0, 0),
+                                                           (y - cam.K(1, 2)) / cam.K(1, 1)));
+    while (!RadialModelCoversImage(k1, k2, corner_radius)) {
+      k1 *= 0.9;
+      k2 *= 0.9;
+    }
     cam.dist = {k1, k2, p1, p2, 0};
   }
   return cam;

@@ -155,6 +155,39 @@ TEST(RealismTest, RigLensesFollowThePreset) {
   EXPECT_EQ(fxs.size(), 8u);
 }
 
+// Every realistic lens of the wide line rig can be inverted over its whole image: each image
+// corner undistorts to a ray that projects back onto it (within 0.05 px). With seed 2, the
+// standard take's cam02 drew k1 = -0.17 at f = 699 px, a model that folds back before the
+// image corner (the renderer refused the take), until MakeCamera scaled such draws down.
+// Longer takes have longer tracks and wider fields (f = 500 px at 1.5 s).
+TEST(RealismTest, LineRigLensesInvertOverTheWholeImage) {
+  SceneOptions travel;
+  travel.travel = true;  // as synth makes it for the line rig
+  const Scene scene = MakeScene("horse-gallop", travel);
+  for (unsigned seed = 0; seed < 6; ++seed)
+    for (double duration_s : {1.0, 1.25, 1.5}) {
+      const Rig rig =
+          MakeRig("muybridge-line", 12, 1280, 720, scene, seed, duration_s, "realistic");
+      for (const Camera& cam : rig.cameras) {
+        EXPECT_GE(cam.dist[0], -0.20);
+        EXPECT_LT(cam.dist[0], 0);
+        EXPECT_GE(cam.dist[1], 0);
+        double K[9];
+        for (int r = 0; r < 3; ++r)
+          for (int c = 0; c < 3; ++c) K[3 * r + c] = cam.K(r, c);
+        for (double x : {-0.5, 1279.5})
+          for (double y : {-0.5, 719.5}) {
+            const Eigen::Vector2d n = cam.PixelToNormalized({x, y});
+            double u = 0, v = 0;
+            DistortAndProject(K, cam.dist.data(), static_cast<int>(cam.dist.size()), n.x(), n.y(),
+                              &u, &v);
+            EXPECT_NEAR(u, x, 0.05) << "seed " << seed << " " << duration_s << " s " << cam.name;
+            EXPECT_NEAR(v, y, 0.05) << "seed " << seed << " " << duration_s << " s " << cam.name;
+          }
+      }
+    }
+}
+
 // A rendered tag's detected corners land on the distorted truth projection (what
 // Camera::Project, hence truth/tracks2d.csv, gives), not on the pinhole one.
 TEST(RealismTest, DistortedRenderMatchesDistortedTruth) {

@@ -124,7 +124,8 @@ Scene MakeScene(const std::string& name, const std::filesystem::path& bvh);  // 
 //    within ±0.1 % of each other): still undistorted pinholes.
 //  - "realistic": as "clean", plus OpenCV-model distortion of an ordinary lens,
 //    dist = {k1, k2, p1, p2, k3}: k1 in [-0.20, -0.05] (barrel), k2 in [0, 0.4]·|k1|,
-//    p1, p2 within ±5e-4, k3 = 0.
+//    p1, p2 within ±5e-4, k3 = 0; k1 and k2 scaled down together (by 0.9 at a time) where
+//    the radial model would otherwise fold back (slope under 0.25) inside a wide image.
 Rig MakeRig(const std::string& name, int count, int width, int height, const Scene& scene,
             unsigned seed, double duration_s = 1.0, const std::string& preset = "");
 
