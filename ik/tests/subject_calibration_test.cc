@@ -176,6 +176,36 @@ Take AnkleTake(const Skeleton& truth, double ankle_range) {
   return take;
 }
 
+// Gross errors, as a tag has at the edge of an occlusion (1-3 cm: human-rom, seed 1): in every
+// frame one tag's corners are all 2.5 cm off. With the default 3 mm robust scale thigh and
+// shank stay within 0.2 % (measured 0.08 %); with the earlier 1 cm, 0.31 %.
+TEST(SubjectCalibration, ShrugsOffATagsGrossErrors) {
+  const Skeleton templ = MakeLeg();
+  const Skeleton truth = Perturb(templ, 7);
+  Take take = MakeTake(truth, 60, 0.001, 11);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (size_t f = 0; f < take.frames.size(); ++f) {
+    const int tag = static_cast<int>(f) % static_cast<int>(templ.markers.size());
+    const Eigen::Vector3d shift = 0.025 * Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
+    for (MarkerObservation& o : take.frames[f].markers)
+      if (o.marker == tag) o.x_in_world += shift;
+  }
+  const auto initial = TemplatePoses(templ, take);
+  double worst[2] = {0, 0};
+  for (int k = 0; k < 2; ++k) {
+    SubjectCalibrationOptions o;
+    o.estimate_marker_rotation = true;  // the fixture turns its tags
+    if (k == 1) o.robust_scale_m = 0.01;
+    const Skeleton found = CalibrateSubject(templ, take.frames, initial, o, nullptr);
+    worst[k] = std::max(LengthError(found, truth, 2), LengthError(found, truth, 3));
+  }
+  std::cout << "[ figures  ] worst of thigh and shank: " << 100 * worst[0] << " % (3 mm), "
+            << 100 * worst[1] << " % (1 cm)\n";
+  EXPECT_LT(worst[0], 0.002);
+  EXPECT_LT(worst[0], 0.5 * worst[1]);
+}
+
 // An ankle that never moves leaves the shank's length (the ankle's centre) to the prior: the
 // calibration says so, and the thigh (the knee moves) stays observable.
 TEST(SubjectCalibration, FlagsALengthThatThePosesDoNotDetermine) {
@@ -197,10 +227,16 @@ TEST(SubjectCalibration, FlagsALengthThatThePosesDoNotDetermine) {
 // counts the marker priors (the length prior alone gave 0.46 of the prior's deviation, under
 // observable_ratio 0.5, and called it observable); moving the template's foot tags 1 cm
 // along the shank moves the found length by 4 mm (measured), so the priors did decide it.
+// Measured with priors of weight 0.3 and a 1 cm robust scale (the defaults before the
+// human-rom trial's): with the weaker defaults the data decide more of this shank (share
+// 0.15), and the test pins the weights it is about.
 TEST(SubjectCalibration, CountsTheMarkerPriorsInTheObservability) {
   const Skeleton templ = MakeLeg();
   const Take take = AnkleTake(ThighLongShankShort(templ), Deg(8));
   SubjectCalibrationOptions o;
+  o.frames = 30;
+  o.robust_scale_m = 0.01;
+  o.length_prior_weight = o.marker_position_prior_weight = 0.3;
   SubjectCalibrationSummary sum;
   const Skeleton found = CalibrateSubject(templ, take.frames, TemplatePoses(templ, take), o, &sum);
   ASSERT_EQ(sum.length_prior_share.size(), templ.joints.size());

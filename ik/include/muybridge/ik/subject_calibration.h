@@ -7,7 +7,10 @@
 //              the offset keeps its template direction), each marker's position on its
 //              segment and, optionally, its rotation (a unit quaternion);
 //   cost       sum over frames and observed tags rho(sum of weight·|x_model − x_observed|²)
-//              (Cauchy, scale robust_scale_m·sqrt(corners), as the marker solver's)
+//              (Cauchy, scale robust_scale_m·sqrt(corners): 3 mm, a third of the marker
+//              solver's 1 cm, so that a tag's gross errors — 12-34 mm in a few frames of
+//              the trial's trunk and neck tags — count little against the few-mm changes
+//              a length makes)
 //              + length prior      (length_prior_weight · (s_j − 1)·|template offset_j|)²
 //              + position prior    (marker_position_prior_weight · |p_m − p_template|)²
 //              + rotation prior    (marker_rotation_prior_weight · angle(q_template⁻¹ q_m))².
@@ -48,14 +51,25 @@
 
 namespace muybridge::ik {
 
+// Defaults measured on the human-rom trial (90 frames, ring of 8, realistic, subject 10 %
+// off, seeds 0-3; worst segment length): 30 frames, robust scale 1 cm, priors 0.3 gave
+// 0.49 / 1.87 / 2.36 / 1.85 %; 90 frames 0.28 / 1.35 / 0.34 / 1.36 %; with the 3 mm robust
+// scale and priors 0.1 (below) 0.33 / 0.58 / 0.43 / 0.77 %. The same change on the horse
+// (standard take, --subject-error 10): worst length 0.89 -> 0.16 %, 0.329° -> 0.322°; on the
+// human walk's self-calibration 0.726° -> 0.702°, 4.19 -> 2.84 mm.
 struct SubjectCalibrationOptions {
-  int frames = 30;      // frames used (fewer when the take has fewer usable ones)
+  // Frames used (fewer when the take has fewer usable ones): all of a 90-frame trial. With
+  // 30 (farthest-point sampling, below) the 9 cm neck -> head came out 2.36 % off on seed 2,
+  // 0.18 % with all 90.
+  int frames = 90;
   int min_markers = 4;  // a frame is a candidate with at least this many distinct tags
-  double robust_scale_m = 0.01;
+  double robust_scale_m = 0.003;
   // Prior weights, relative to one corner residual (metres): per metre of length change, per
-  // metre of marker displacement, per radian of marker rotation.
-  double length_prior_weight = 0.3;
-  double marker_position_prior_weight = 0.3;
+  // metre of marker displacement, per radian of marker rotation. The priors are centred on a
+  // template 10 % off: with 90 frames and the 3 mm scale, the trial's lumbar on seed 1 is
+  // 1.04 % off at 0.3 and 0.58 % at 0.1.
+  double length_prior_weight = 0.1;
+  double marker_position_prior_weight = 0.1;
   double marker_rotation_prior_weight = 0.01;
   bool estimate_marker_rotation = false;  // the gauge above
   bool share_segment_scale = true;
