@@ -122,8 +122,8 @@ struct ProcessOptions {
   // "range-of-motion"`) is calibrated from itself, and runs before the other takes; a take
   // whose take.json `subject_id` is a trial's (in this run, or already in `out`) is solved
   // with that trial's subject as it is (a walk does not move its trunk, neck and arms enough
-  // to place their joints: human walk 4.76 % worst length calibrated from itself, 0.49 % from
-  // its trial); any other take is calibrated from itself.
+  // to place their joints: the human walk's worst length is 4.75 % calibrated from itself,
+  // 0.32 % from its trial); any other take is calibrated from itself.
   // calibrate: solve --subject calibrate, the subject's lengths and marker placements
   // estimated from the take; template: solve with the take's subject.json, and
   // calibrate only when it fits fewer than 90 % of the frames. Where the template is exact
