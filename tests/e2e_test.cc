@@ -733,6 +733,35 @@ TEST_F(EndToEnd, SolveRefusesABadSubjectFile) {
   EXPECT_FALSE(fs::exists(out / "take"));
 }
 
+// The hybrid fit takes a ray for each corner of a tag that one camera detected, but none for
+// a corner that optical flow tracked (1-2 px off, which rays from cameras that nearly face
+// each other turned into a 14° head turn): tracked rows of single_view2d.csv, however wrong,
+// leave the motion as it was, while a detected row moves it.
+TEST_F(EndToEnd, HybridFitTakesNoRaysFromTrackedCorners) {
+  const fs::path dir = kRoot / "tracked-rays";
+  std::error_code ec;
+  fs::remove_all(dir, ec);
+  fs::copy(Results(), dir, fs::copy_options::recursive);
+  const fs::path subject = kRoot / "tracked-rays-subject.json";
+  fs::copy_file(Results() / "subject.json", subject, fs::copy_options::overwrite_existing);
+  const std::string solve = "solve '" + dir.string() + "' --subject '" + subject.string() + "'";
+  ASSERT_EQ(Muybridge(solve).code, 0);
+  const std::string before = Slurp(dir / "motion.csv");
+  // Tag 0's corners in frame 5 as camera cam01 saw them, 60 px off.
+  auto add_rows = [&](const std::string& source) {
+    std::ofstream rows(dir / "single_view2d.csv", std::ios::app);
+    for (int c = 0; c < 4; ++c)
+      rows << "5,cam01,0," << c << ',' << 600 + 20 * (c % 2) << ',' << 300 + 20 * (c / 2) << ','
+           << source << ",0\n";
+  };
+  add_rows("tracked");
+  ASSERT_EQ(Muybridge(solve).code, 0);
+  EXPECT_EQ(Slurp(dir / "motion.csv"), before);
+  add_rows("detected");
+  ASSERT_EQ(Muybridge(solve).code, 0);
+  EXPECT_NE(Slurp(dir / "motion.csv"), before);
+}
+
 // `process` (--subject auto) runs a take that take.json calls a range-of-motion trial first,
 // whatever its place, calibrates its subject, and solves the takes with the trial's
 // subject_id with that subject as it is; a later run finds the trial's results in --out;

@@ -363,13 +363,20 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
     const auto corners = ReadCornerFrames(dir / "tracks2d.csv", subject, rig, frames);
     results = SolveFit2d(subject, rig, corners, per_frame, &summary);
   } else if (options.fit == "hybrid" && options.solver == "ceres") {
-    // The triangulated markers, plus a ray per corner of the tags one camera saw.
+    // The triangulated markers, plus a ray per corner of the tags one camera detected. A
+    // tracked corner (optical flow, 1-2 px off) is left out: a ray fixes no depth, and where
+    // a segment's only rays come from cameras that nearly face each other, 2 px across the
+    // rays became a 14° turn of the horse's head with 30 % of the detections dropped (its
+    // angle error 2.2x the full data's; 1.26x without tracked rays, which also made the full
+    // data's 0.254 -> 0.240°, demo 0.144 -> 0.135°, walk 0.366 -> 0.363°).
     const Rig rig = ReadRig(dir / "inputs" / "cameras.json");
     auto observed = per_frame;
     std::error_code ec;
     if (fs::exists(dir / "single_view2d.csv", ec))
-      ik::AddRays(rig, ReadCornerFrames(dir / "single_view2d.csv", subject, rig, frames), 1.0,
-                  &observed);
+      ik::AddRays(rig,
+                  ReadCornerFrames(dir / "single_view2d.csv", subject, rig, frames,
+                                   /*tracked_weight=*/0),
+                  1.0, &observed);
     results = ik::SolveSequence(subject, *solver, observed, &summary);
   } else {
     results = ik::SolveSequence(subject, *solver, per_frame, &summary);
