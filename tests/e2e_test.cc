@@ -733,11 +733,12 @@ TEST_F(EndToEnd, SolveRefusesABadSubjectFile) {
   EXPECT_FALSE(fs::exists(out / "take"));
 }
 
-// The hybrid fit takes a ray for each corner of a tag that one camera detected, but none for
-// a corner that optical flow tracked (1-2 px off, which rays from cameras that nearly face
-// each other turned into a 14° head turn): tracked rows of single_view2d.csv, however wrong,
+// The hybrid fit takes a ray for each corner of a tag that one camera detected, but a corner
+// that optical flow tracked (1-2 px off, which beside a detected ray from a camera that nearly
+// faced it turned a horse's head 14°) only for a segment nothing better places in that frame:
+// tracked rows of single_view2d.csv for a segment with triangulated markers, however wrong,
 // leave the motion as it was, while a detected row moves it.
-TEST_F(EndToEnd, HybridFitTakesNoRaysFromTrackedCorners) {
+TEST_F(EndToEnd, HybridFitTakesTrackedRaysOnlyWhereNothingBetterIs) {
   const fs::path dir = kRoot / "tracked-rays";
   std::error_code ec;
   fs::remove_all(dir, ec);
@@ -747,7 +748,7 @@ TEST_F(EndToEnd, HybridFitTakesNoRaysFromTrackedCorners) {
   const std::string solve = "solve '" + dir.string() + "' --subject '" + subject.string() + "'";
   ASSERT_EQ(Muybridge(solve).code, 0);
   const std::string before = Slurp(dir / "motion.csv");
-  // Tag 0's corners in frame 5 as camera cam01 saw them, 60 px off.
+  // Tag 0's corners in frame 5 (its segment is triangulated there) as cam01 saw them, far off.
   auto add_rows = [&](const std::string& source) {
     std::ofstream rows(dir / "single_view2d.csv", std::ios::app);
     for (int c = 0; c < 4; ++c)

@@ -363,20 +363,33 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
     const auto corners = ReadCornerFrames(dir / "tracks2d.csv", subject, rig, frames);
     results = SolveFit2d(subject, rig, corners, per_frame, &summary);
   } else if (options.fit == "hybrid" && options.solver == "ceres") {
-    // The triangulated markers, plus a ray per corner of the tags one camera detected. A
-    // tracked corner (optical flow, 1-2 px off) is left out: a ray fixes no depth, and where
-    // a segment's only rays come from cameras that nearly face each other, 2 px across the
-    // rays became a 14° turn of the horse's head with 30 % of the detections dropped (its
-    // angle error 2.2x the full data's; 1.26x without tracked rays, which also made the full
-    // data's 0.254 -> 0.240°, demo 0.144 -> 0.135°, walk 0.366 -> 0.363°).
+    // The triangulated markers, plus a ray per corner of the tags one camera saw. A tracked
+    // corner (optical flow, 1-2 px off) counts only for a segment that nothing better places
+    // in that frame (no triangulated marker, no detected single view): a ray fixes no depth,
+    // and with 30 % of the horse's detections dropped a tracked ray beside a detected one
+    // from a camera that nearly faced it turned the head 14° (angle 2.2x the full data's).
+    // Without tracked rays at all the human's toes, often seen by one camera only, went
+    // from 0.3° to 3.2° (human walk seed 1).
     const Rig rig = ReadRig(dir / "inputs" / "cameras.json");
     auto observed = per_frame;
     std::error_code ec;
-    if (fs::exists(dir / "single_view2d.csv", ec))
-      ik::AddRays(rig,
-                  ReadCornerFrames(dir / "single_view2d.csv", subject, rig, frames,
-                                   /*tracked_weight=*/0),
-                  1.0, &observed);
+    if (fs::exists(dir / "single_view2d.csv", ec)) {
+      auto single = ReadCornerFrames(dir / "single_view2d.csv", subject, rig, frames);
+      for (size_t f = 0; f < single.size() && f < observed.size(); ++f) {
+        std::set<int> placed;  // segments
+        for (const auto& m : observed[f].markers) placed.insert(subject.markers[m.marker].segment);
+        for (const auto& c : single[f].corners)
+          if (c.weight >= 1) placed.insert(subject.markers[c.marker].segment);
+        auto& corners = single[f].corners;
+        corners.erase(std::remove_if(corners.begin(), corners.end(),
+                                     [&](const ik::CornerObservation2d& c) {
+                                       return c.weight < 1 &&
+                                              placed.count(subject.markers[c.marker].segment);
+                                     }),
+                      corners.end());
+      }
+      ik::AddRays(rig, single, 1.0, &observed);
+    }
     results = ik::SolveSequence(subject, *solver, observed, &summary);
   } else {
     results = ik::SolveSequence(subject, *solver, per_frame, &summary);
