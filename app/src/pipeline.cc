@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <fstream>
 #include <map>
 #include <set>
 #include <sstream>
@@ -565,14 +564,17 @@ std::vector<fs::path> FindTakes(const std::vector<fs::path>& inputs) {
   return takes;
 }
 
-TakeSubject ReadTakeSubject(const fs::path& take_json) {
+TakeSubject ReadTakeSubject(const fs::path& take_dir) {
   TakeSubject who;
-  std::ifstream in(take_json);
-  const json j = json::parse(in, nullptr, /*allow_exceptions=*/false);
-  if (!j.is_object()) return who;  // the take fails at `track`, which says why
-  if (j.contains("subject_id") && j["subject_id"].is_string())
-    who.id = j["subject_id"].get<std::string>();
-  who.calibration_trial = j.value("trial", json()) == json("range-of-motion");
+  json raw;
+  try {
+    raw = ReadTakeInfo(take_dir).raw;
+  } catch (const Error&) {
+    return who;  // the take fails at `track`, which says why
+  }
+  if (raw.contains("subject_id") && raw["subject_id"].is_string())
+    who.id = raw["subject_id"].get<std::string>();
+  who.calibration_trial = raw.value("trial", json()) == json("range-of-motion");
   return who;
 }
 

@@ -140,14 +140,15 @@ int RunProcess(const std::vector<std::filesystem::path>& inputs, const ProcessOp
 // The takes named by `inputs` (a folder with take.json, or its subfolders that have one).
 std::vector<std::filesystem::path> FindTakes(const std::vector<std::filesystem::path>& inputs);
 
-// Who a take films, from its take.json's optional keys: `subject_id` (takes of one person
-// share it; synth writes "<template>-seed<S>-error<P>") and `trial` ("range-of-motion": a
-// trial to calibrate that person's subject from). Empty/false when absent or unreadable.
+// Who a take films, from the optional keys of `take_dir`/take.json (a take, or a results
+// folder's inputs/): `subject_id` (takes of one person share it; synth writes
+// "<template>-seed<S>-error<P>") and `trial` ("range-of-motion": a trial to calibrate that
+// person's subject from). Empty/false when absent or when take.json cannot be read.
 struct TakeSubject {
   std::string id;
   bool calibration_trial = false;
 };
-TakeSubject ReadTakeSubject(const std::filesystem::path& take_json);
+TakeSubject ReadTakeSubject(const std::filesystem::path& take_dir);
 
 // Stage records.
 void WriteStageRecord(const std::filesystem::path& dir, const std::string& stage,

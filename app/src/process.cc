@@ -89,7 +89,7 @@ void FindEarlierTrials(const fs::path& out, const std::set<std::string>& skip,
     if (e.is_directory(ec) && !skip.count(e.path().filename().string())) dirs.push_back(e.path());
   std::sort(dirs.begin(), dirs.end());
   for (const auto& d : dirs) {
-    const TakeSubject who = ReadTakeSubject(d / "inputs" / "take.json");
+    const TakeSubject who = ReadTakeSubject(d / "inputs");
     if (!who.calibration_trial || who.id.empty() || trials->count(who.id)) continue;
     if (HoldsCalibratedSubject(d)) (*trials)[who.id] = {d.filename().string(), d / "subject.json"};
   }
@@ -113,7 +113,7 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
   std::vector<TakeSubject> who(takes.size());
   std::vector<size_t> trials_first, then;
   for (size_t i = 0; i < takes.size(); ++i) {
-    who[i] = ReadTakeSubject(takes[i] / "take.json");
+    who[i] = ReadTakeSubject(takes[i]);
     (pair_trials && who[i].calibration_trial ? trials_first : then).push_back(i);
   }
   std::map<std::string, TrialSubject> trial_subjects;  // by subject id
@@ -171,20 +171,25 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
           trial = it->second.name;
         }
       }
-      if (!trial.empty()) {
-        // The subject its range-of-motion trial calibrated, as it is.
-        say(tag + ": solve: with the subject calibrated by trial " + trial);
+      bool solved = false;
+      if (IsSubjectFile(subject)) {
+        // A subject calibrated from another take (this subject's range-of-motion trial, or
+        // --subject FILE), as it is. A trial's subject that does not fit the take leaves it
+        // to calibrate itself; a FILE that does not is the take's failure.
+        if (!trial.empty()) say(tag + ": solve: with the subject calibrated by trial " + trial);
         SolveStageOptions given;
         given.subject = subject;
         given.subject_trial = trial;
         try {
           RunSolve(dir, given);
+          solved = true;
         } catch (const Error& e) {
+          if (trial.empty()) throw;
           say(tag + ": solve: " + e.what() + "; calibrating the subject from this take");
           subject = "calibrate";
         }
       }
-      if (subject == "calibrate") {
+      if (!solved && subject == "calibrate") {
         // A real subject is not the template: its lengths and marker placements are
         // estimated from the take first (solve --subject calibrate). Where the template
         // is exact this costs 0.01-0.08° (ProcessOptions::subject); a take the
@@ -198,19 +203,14 @@ int RunProcess(const std::vector<fs::path>& inputs, const ProcessOptions& option
           say(tag + ": solve: " + e.what() + "; solving with the template");
           RunSolve(dir, SolveStageOptions{});
         }
-      } else if (trial.empty() && IsSubjectFile(subject)) {
-        // A subject calibrated from another take (a range-of-motion trial), as it is.
-        SolveStageOptions given;
-        given.subject = subject;
-        RunSolve(dir, given);
-      } else if (trial.empty()) {
+      } else if (!solved) {
         RunSolve(dir, SolveStageOptions{});
         // A subject that the template fits in under 90 % of the frames differs from it:
         // estimate its lengths and marker placements and solve again with them.
         const json rec = ReadStageRecord(dir, "solve");
-        const int frames = rec.value("frames", 0), solved = rec.value("solved", 0);
-        if (frames > 0 && solved < 0.9 * frames) {
-          say(tag + ": solve: the template subject fits " + std::to_string(solved) + " of " +
+        const int frames = rec.value("frames", 0), solved_frames = rec.value("solved", 0);
+        if (frames > 0 && solved_frames < 0.9 * frames) {
+          say(tag + ": solve: the template subject fits " + std::to_string(solved_frames) + " of " +
               std::to_string(frames) + " frames; calibrating the subject");
           SolveStageOptions calibrated;
           calibrated.subject = "calibrate";

@@ -30,7 +30,7 @@ std::vector<ik::FrameObservations> ReadMarkerFrames(const fs::path& markers3d_cs
 
 std::vector<ik::FrameObservations2d> ReadCornerFrames(const fs::path& tracks2d_csv,
                                                       const ik::Skeleton& subject, const Rig& rig,
-                                                      int frames, double tracked_weight) {
+                                                      int frames) {
   std::vector<ik::FrameObservations2d> per_frame(static_cast<size_t>(std::max(frames, 0)));
   for (int f = 0; f < frames; ++f) per_frame[f].frame = f;
   for (const auto& o : tracking::ReadTracks2dCsv(tracks2d_csv)) {
@@ -38,9 +38,8 @@ std::vector<ik::FrameObservations2d> ReadCornerFrames(const fs::path& tracks2d_c
     const int mi = subject.FindMarker(o.tag);
     const int ci = rig.Find(o.camera);
     if (mi < 0 || ci < 0) continue;
-    const double weight = o.source == "tracked" ? tracked_weight : 1.0;
-    if (!(weight > 0)) continue;
-    per_frame[o.frame].corners.push_back({ci, mi, o.corner, Eigen::Vector2d(o.u, o.v), weight});
+    per_frame[o.frame].corners.push_back(
+        {ci, mi, o.corner, Eigen::Vector2d(o.u, o.v), o.source == "tracked" ? 0.5 : 1.0});
   }
   return per_frame;
 }

@@ -21,11 +21,10 @@ namespace muybridge::app {
 std::vector<ik::FrameObservations> ReadMarkerFrames(const std::filesystem::path& markers3d_csv,
                                                     const ik::Skeleton& subject, int frames);
 // tracks2d.csv (reference clock) as per-frame 2D corner observations: corners 0-3 of the
-// subject's tags in the rig's cameras; "tracked" rows weight `tracked_weight` (left out at
-// 0), centres left out.
+// subject's tags in the rig's cameras; "tracked" rows weight 0.5, centres left out.
 std::vector<ik::FrameObservations2d> ReadCornerFrames(const std::filesystem::path& tracks2d_csv,
                                                       const ik::Skeleton& subject, const Rig& rig,
-                                                      int frames, double tracked_weight = 0.5);
+                                                      int frames);
 
 // The fit to 2D over the take, started (and restarted after flagged frames) from the
 // triangulated markers. FrameResult::rms_m/max_m are replaced by the solved pose's 3D
