@@ -314,6 +314,42 @@ fs::path SolvedSubjectPath(const fs::path& dir) {
                                               : dir / "inputs" / "subject.json";
 }
 
+namespace {
+
+// --fit hybrid's observations: the triangulated markers, plus a ray per corner of the tags one
+// camera saw (single_view2d.csv). A tracked corner (optical flow, 1-2 px off) counts only for
+// a segment that nothing better places in that frame (no triangulated marker, no detected
+// single view): a ray fixes no depth, and with 30 % of the horse's detections dropped a
+// tracked ray beside a detected one from a camera that nearly faced it turned the head 14°
+// (angle 2.2x the full data's). Without tracked rays at all the human's toes, often seen by
+// one camera only, went from 0.3° to 3.2° (human walk seed 1).
+std::vector<ik::FrameObservations> WithSingleViewRays(
+    const fs::path& dir, const ik::Skeleton& subject,
+    const std::vector<ik::FrameObservations>& per_frame, int frames) {
+  auto observed = per_frame;
+  std::error_code ec;
+  if (!fs::exists(dir / "single_view2d.csv", ec)) return observed;
+  const Rig rig = ReadRig(dir / "inputs" / "cameras.json");
+  auto single = ReadCornerFrames(dir / "single_view2d.csv", subject, rig, frames);
+  for (size_t f = 0; f < single.size() && f < observed.size(); ++f) {
+    std::set<int> placed;  // segments
+    for (const auto& m : observed[f].markers) placed.insert(subject.markers[m.marker].segment);
+    for (const auto& c : single[f].corners)
+      if (c.weight >= 1) placed.insert(subject.markers[c.marker].segment);
+    auto& corners = single[f].corners;
+    corners.erase(std::remove_if(corners.begin(), corners.end(),
+                                 [&](const ik::CornerObservation2d& c) {
+                                   return c.weight < 1 &&
+                                          placed.count(subject.markers[c.marker].segment);
+                                 }),
+                  corners.end());
+  }
+  ik::AddRays(rig, single, 1.0, &observed);
+  return observed;
+}
+
+}  // namespace
+
 void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   RequireResultsFolder(dir);
   std::string err;
@@ -323,6 +359,9 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   const json source = ReadSource(dir);
   const int frames = source.value("frames", 0);
   const auto per_frame = ReadMarkerFrames(dir / "markers3d.csv", templ, frames);
+  const bool hybrid = options.fit == "hybrid" && options.solver == "ceres";
+  // With --fit hybrid the subject estimate fits the single views too.
+  const auto observed = hybrid ? WithSingleViewRays(dir, templ, per_frame, frames) : per_frame;
 
   // The subject: estimated from the take, the template as it is, or a subject.json given
   // (calibrated from another take of the subject), checked against the template and used as
@@ -335,7 +374,7 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
   const bool subject_file = IsSubjectFile(options.subject);
   if (options.subject == "calibrate") {
     ik::SubjectCalibrationSummary cal;
-    subject = EstimateSubject(templ, per_frame, &cal);
+    subject = EstimateSubject(templ, observed, &cal);
     subject_record = SubjectCalibrationReport(templ, subject, cal, nullptr);
     subject_record["wall_s"] = Seconds(t_subject);
   } else if (subject_file) {
@@ -361,34 +400,7 @@ void RunSolve(const fs::path& dir, const SolveStageOptions& options) {
     const Rig rig = ReadRig(dir / "inputs" / "cameras.json");
     const auto corners = ReadCornerFrames(dir / "tracks2d.csv", subject, rig, frames);
     results = SolveFit2d(subject, rig, corners, per_frame, &summary);
-  } else if (options.fit == "hybrid" && options.solver == "ceres") {
-    // The triangulated markers, plus a ray per corner of the tags one camera saw. A tracked
-    // corner (optical flow, 1-2 px off) counts only for a segment that nothing better places
-    // in that frame (no triangulated marker, no detected single view): a ray fixes no depth,
-    // and with 30 % of the horse's detections dropped a tracked ray beside a detected one
-    // from a camera that nearly faced it turned the head 14° (angle 2.2x the full data's).
-    // Without tracked rays at all the human's toes, often seen by one camera only, went
-    // from 0.3° to 3.2° (human walk seed 1).
-    const Rig rig = ReadRig(dir / "inputs" / "cameras.json");
-    auto observed = per_frame;
-    std::error_code ec;
-    if (fs::exists(dir / "single_view2d.csv", ec)) {
-      auto single = ReadCornerFrames(dir / "single_view2d.csv", subject, rig, frames);
-      for (size_t f = 0; f < single.size() && f < observed.size(); ++f) {
-        std::set<int> placed;  // segments
-        for (const auto& m : observed[f].markers) placed.insert(subject.markers[m.marker].segment);
-        for (const auto& c : single[f].corners)
-          if (c.weight >= 1) placed.insert(subject.markers[c.marker].segment);
-        auto& corners = single[f].corners;
-        corners.erase(std::remove_if(corners.begin(), corners.end(),
-                                     [&](const ik::CornerObservation2d& c) {
-                                       return c.weight < 1 &&
-                                              placed.count(subject.markers[c.marker].segment);
-                                     }),
-                      corners.end());
-      }
-      ik::AddRays(rig, single, 1.0, &observed);
-    }
+  } else if (hybrid) {
     results = ik::SolveSequence(subject, *solver, observed, &summary);
   } else {
     results = ik::SolveSequence(subject, *solver, per_frame, &summary);

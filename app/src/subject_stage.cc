@@ -77,7 +77,9 @@ ik::Skeleton EstimateSubject(const ik::Skeleton& templ,
   // pass, which only provides warm starts, keeps poses that the final solve would flag.
   io.flag_rms_m = 0.15;
   auto solver = ik::MakeCeresSolver(templ, io);
-  const auto first = ik::SolveSequence(templ, *solver, markers, nullptr);
+  auto triangulated = markers;  // the warm starts: the markers alone
+  for (auto& f : triangulated) f.rays.clear();
+  const auto first = ik::SolveSequence(templ, *solver, triangulated, nullptr);
   std::vector<Eigen::VectorXd> poses;
   for (const auto& r : first) poses.push_back(r.flagged ? Eigen::VectorXd() : r.pose);
   return ik::CalibrateSubject(templ, markers, poses, ik::SubjectCalibrationOptions{}, summary);

@@ -35,8 +35,9 @@ std::vector<ik::FrameResult> SolveFit2d(const ik::Skeleton& subject, const Rig& 
                                         const std::vector<ik::FrameObservations>& markers,
                                         ik::IkSummary* summary);
 
-// The subject estimated from the take: a per-frame marker solve with `templ` (Ceres, default
-// options) gives the warm starts, then ik::CalibrateSubject with default options.
+// The subject estimated from the take: a per-frame solve of the triangulated markers with
+// `templ` (Ceres, default options) gives the warm starts, then ik::CalibrateSubject with
+// default options fits the markers and any rays (--fit hybrid's single views) of `markers`.
 ik::Skeleton EstimateSubject(const ik::Skeleton& templ,
                              const std::vector<ik::FrameObservations>& markers,
                              ik::SubjectCalibrationSummary* summary);

@@ -285,6 +285,13 @@ ceres::CostFunction* NewCalibrationCornerCost(std::vector<ChainLink> chain,
                                               std::vector<Eigen::Vector3d> corners_in_tag,
                                               std::vector<Eigen::Vector3d> observed,
                                               const std::vector<double>& weights);
+// The same over a tag one camera saw (FrameObservations::rays, grouped by camera and tag):
+// each corner's offset from its ray through origins[c] along the unit directions[c].
+ceres::CostFunction* NewCalibrationRayCost(std::vector<ChainLink> chain,
+                                           std::vector<Eigen::Vector3d> corners_in_tag,
+                                           std::vector<Eigen::Vector3d> origins,
+                                           std::vector<Eigen::Vector3d> directions,
+                                           const std::vector<double>& weights);
 // The template's length prior: weight_times_length · (scale − 1), over the scale (1).
 ceres::CostFunction* NewLengthPriorCost(double weight_times_length);
 // The marker position prior: weight · (p − p0), over the position (3).

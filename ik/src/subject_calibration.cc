@@ -3,6 +3,7 @@
 
 #include <ceres/ceres.h>
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -30,6 +31,8 @@ bool SubjectCalibrationOptions::IsValid(std::string* error) const {
   if (!(marker_rotation_prior_weight >= 0))
     return fail("marker_rotation_prior_weight must be >= 0");
   if (!(min_length_m >= 0)) return fail("min_length_m must be >= 0");
+  if (!(min_ray_spread_deg >= 0 && min_ray_spread_deg <= 180))
+    return fail("min_ray_spread_deg must be in [0, 180]");
   if (!(min_scale > 0 && min_scale < 1 && max_scale > 1))
     return fail("need 0 < min_scale < 1 < max_scale");
   if (!(observable_ratio > 0 && observable_ratio <= 1))
@@ -57,10 +60,13 @@ namespace {
 // Corner residuals of one observed tag in one frame, 3 per corner, over
 //   [root translation (3), each chain joint's pose block, each chain joint's length scale
 //    after the root (1), marker position (3), marker rotation (4, x y z w)].
+// With ray directions (a tag one camera saw: observed holds the camera centre), a corner's
+// residual is its offset from the ray, (I − d·dᵀ)(x − o), as the marker solver's rays.
 struct CalibrationFunctor {
   std::vector<ChainLink> chain;
   std::vector<Eigen::Vector3d> corners_in_tag;
   std::vector<Eigen::Vector3d> observed;
+  std::vector<Eigen::Vector3d> ray_directions;  // empty: observed are triangulated corners
   std::vector<double> sqrt_weights;
   template <typename T>
   bool operator()(T const* const* p, T* r) const {
@@ -73,8 +79,12 @@ struct CalibrationFunctor {
     const Vec3<T> position(pos[0], pos[1], pos[2]);
     for (size_t c = 0; c < corners_in_tag.size(); ++c) {
       const Vec3<T> x_seg = position + q * corners_in_tag[c].cast<T>();
-      const Vec3<T> x = R * x_seg + t;
-      for (int a = 0; a < 3; ++a) r[3 * c + a] = sqrt_weights[c] * (x[a] - observed[c][a]);
+      Vec3<T> v = R * x_seg + t - observed[c].cast<T>();
+      if (!ray_directions.empty()) {
+        const Vec3<T> d = ray_directions[c].cast<T>();
+        v -= d * d.dot(v);
+      }
+      for (int a = 0; a < 3; ++a) r[3 * c + a] = sqrt_weights[c] * v[a];
     }
     return true;
   }
@@ -114,14 +124,17 @@ struct ScaledPositionPrior {
 
 }  // namespace
 
-ceres::CostFunction* NewCalibrationCornerCost(std::vector<ChainLink> chain,
-                                              std::vector<Eigen::Vector3d> corners_in_tag,
-                                              std::vector<Eigen::Vector3d> observed,
-                                              const std::vector<double>& weights) {
+namespace {
+ceres::CostFunction* NewCalibrationCost(std::vector<ChainLink> chain,
+                                        std::vector<Eigen::Vector3d> corners_in_tag,
+                                        std::vector<Eigen::Vector3d> observed,
+                                        std::vector<Eigen::Vector3d> ray_directions,
+                                        const std::vector<double>& weights) {
   auto* fn = new CalibrationFunctor;
   fn->chain = std::move(chain);
   fn->corners_in_tag = std::move(corners_in_tag);
   fn->observed = std::move(observed);
+  fn->ray_directions = std::move(ray_directions);
   for (double w : weights) fn->sqrt_weights.push_back(std::sqrt(w));
   auto* cost = new ceres::DynamicAutoDiffCostFunction<CalibrationFunctor, kStride>(fn);
   cost->AddParameterBlock(3);
@@ -131,6 +144,24 @@ ceres::CostFunction* NewCalibrationCornerCost(std::vector<ChainLink> chain,
   cost->AddParameterBlock(4);
   cost->SetNumResiduals(static_cast<int>(3 * fn->corners_in_tag.size()));
   return cost;
+}
+}  // namespace
+
+ceres::CostFunction* NewCalibrationCornerCost(std::vector<ChainLink> chain,
+                                              std::vector<Eigen::Vector3d> corners_in_tag,
+                                              std::vector<Eigen::Vector3d> observed,
+                                              const std::vector<double>& weights) {
+  return NewCalibrationCost(std::move(chain), std::move(corners_in_tag), std::move(observed), {},
+                            weights);
+}
+
+ceres::CostFunction* NewCalibrationRayCost(std::vector<ChainLink> chain,
+                                           std::vector<Eigen::Vector3d> corners_in_tag,
+                                           std::vector<Eigen::Vector3d> origins,
+                                           std::vector<Eigen::Vector3d> directions,
+                                           const std::vector<double>& weights) {
+  return NewCalibrationCost(std::move(chain), std::move(corners_in_tag), std::move(origins),
+                            std::move(directions), weights);
 }
 
 ceres::CostFunction* NewLengthPriorCost(double weight_times_length) {
@@ -160,6 +191,39 @@ std::vector<int> ScaleGroups(const Skeleton& s, const SubjectCalibrationOptions&
     group[ji] = first.emplace(key, static_cast<int>(ji)).first->second;
   }
   return group;
+}
+
+// Per marker, whether its rays join the calibration (SubjectCalibrationOptions::
+// min_ray_spread_deg): it is triangulated in a chosen frame, or its rays' directions in its
+// segment's frame (by the warm starts) spread enough to fix its place.
+std::vector<char> RaysThatJoin(const Skeleton& s, const std::vector<FrameObservations>& frames,
+                               const std::vector<Eigen::VectorXd>& poses,
+                               const std::vector<int>& chosen, const SubjectCalibrationOptions& o) {
+  const size_t n = s.markers.size();
+  std::vector<char> join(n, 0);
+  std::vector<Eigen::Matrix3d> info(n, Eigen::Matrix3d::Zero());
+  std::vector<int> count(n, 0);
+  for (int i : chosen) {
+    for (const auto& m : frames[i].markers)
+      if (internal::Usable(s, m)) join[m.marker] = 1;
+    if (frames[i].rays.empty() || poses[i].size() != s.num_dofs()) continue;
+    const auto world = ComputeWorldFrames(s, poses[i]);
+    for (const auto& r : frames[i].rays) {
+      if (!internal::UsableRay(s, r)) continue;
+      const Eigen::Vector3d d =
+          (world[s.markers[r.marker].segment].R.transpose() * r.direction_in_world).normalized();
+      info[r.marker] += Eigen::Matrix3d::Identity() - d * d.transpose();
+      ++count[r.marker];
+    }
+  }
+  const double h = std::sin(o.min_ray_spread_deg * M_PI / 360);
+  for (size_t m = 0; m < n; ++m) {
+    if (join[m] || count[m] == 0) continue;
+    const double smallest =
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(info[m]).eigenvalues()[0];
+    join[m] = smallest >= count[m] * h * h;
+  }
+  return join;
 }
 
 int DistinctUsableMarkers(const Skeleton& s, const FrameObservations& f) {
@@ -268,6 +332,20 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
   std::vector<std::vector<double>> hints(chosen.size(),
                                          std::vector<double>(3 * s.joints.size(), 0.0));
   std::vector<char> marker_seen(s.markers.size(), 0);
+  // One observed tag's residual block in chosen frame fi, Cauchy at robust_scale_m·sqrt(corners).
+  auto add_tag = [&](size_t fi, size_t mi, ceres::CostFunction* cost, size_t corners) {
+    const std::vector<int> chain = s.Chain(s.markers[mi].segment);
+    std::vector<double*> blocks{poses[fi].data()};
+    for (int ji : chain) blocks.push_back(poses[fi].data() + block_offset[ji]);
+    for (size_t k = 1; k < chain.size(); ++k) blocks.push_back(scale_of(chain[k]));
+    blocks.push_back(positions[mi].data());
+    blocks.push_back(rotations[mi].data());
+    problem.AddResidualBlock(
+        cost,
+        new ceres::CauchyLoss(options.robust_scale_m * std::sqrt(static_cast<double>(corners))),
+        blocks);
+  };
+  const std::vector<char> rays_join = RaysThatJoin(s, frames, initial_poses, chosen, options);
   for (size_t fi = 0; fi < chosen.size(); ++fi) {
     const FrameObservations& f = frames[chosen[fi]];
     const Eigen::VectorXd& q0 = initial_poses[chosen[fi]];
@@ -286,19 +364,34 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
         observed.push_back(o->x_in_world);
         weights.push_back(o->weight);
       }
-      ceres::CostFunction* cost = internal::NewCalibrationCornerCost(
-          chains[mi], std::move(corners_in_tag), std::move(observed), weights);
-      const std::vector<int> chain = s.Chain(mk.segment);
-      std::vector<double*> blocks{poses[fi].data()};
-      for (int ji : chain) blocks.push_back(poses[fi].data() + block_offset[ji]);
-      for (size_t k = 1; k < chain.size(); ++k) blocks.push_back(scale_of(chain[k]));
-      blocks.push_back(positions[mi].data());
-      blocks.push_back(rotations[mi].data());
-      problem.AddResidualBlock(
-          cost,
-          new ceres::CauchyLoss(options.robust_scale_m *
-                                std::sqrt(static_cast<double>(by_marker[mi].size()))),
-          blocks);
+      add_tag(fi, mi,
+              internal::NewCalibrationCornerCost(chains[mi], std::move(corners_in_tag),
+                                                 std::move(observed), weights),
+              by_marker[mi].size());
+    }
+    // The tags one camera saw (--fit hybrid's rays), one block per camera and tag: a tag on
+    // the far side of a line rig's subject (the horse's cannon and pastern fronts) is rarely
+    // triangulated, and held at its template placement (2 cm off, 10 % subject error) its
+    // rays tilted the pastern by up to 6° in the hybrid fit.
+    std::map<std::pair<int, int>, std::vector<const RayObservation*>> rays;  // (marker, camera)
+    for (const auto& r : f.rays)
+      if (internal::UsableRay(s, r) && rays_join[r.marker])
+        rays[{r.marker, r.camera}].push_back(&r);
+    for (const auto& [key, group] : rays) {
+      const int mi = key.first;
+      marker_seen[mi] = 1;
+      std::vector<Eigen::Vector3d> corners_in_tag, origins, directions;
+      std::vector<double> weights;
+      for (const RayObservation* r : group) {
+        corners_in_tag.push_back(Marker::CornerInTag(r->corner, s.markers[mi].size));
+        origins.push_back(r->origin_in_world);
+        directions.push_back(r->direction_in_world);
+        weights.push_back(r->weight);
+      }
+      add_tag(fi, mi,
+              internal::NewCalibrationRayCost(chains[mi], std::move(corners_in_tag),
+                                              std::move(origins), std::move(directions), weights),
+              group.size());
     }
     // Joint limits: bounds on hinge and saddle angles, the solver's soft Euler and swing-twist
     // limits on sockets.

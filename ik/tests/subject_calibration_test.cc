@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <iostream>
 #include <random>
 
@@ -136,6 +137,63 @@ TEST(SubjectCalibration, RecoversLengthsAndMarkers) {
     rms_f += b->Solve(take.frames[f], take.truth[f], Eigen::VectorXd()).rms_m;
   }
   EXPECT_LT(rms_f, 0.5 * rms_t);
+}
+
+// A tag that no two cameras saw (--fit hybrid's rays): with its rays the calibration places
+// it on its segment; without them it keeps its template placement.
+TEST(SubjectCalibration, PlacesATagThatOnlyOneCameraSaw) {
+  const Skeleton templ = MakeLeg();
+  const Skeleton truth = Perturb(templ, 7);
+  Take take = MakeTake(truth, 60, 0.001, 11);
+  int mi = -1;  // the shank tag the perturbation moved farthest
+  double moved = 0;
+  for (size_t m = 0; m < templ.markers.size(); ++m) {
+    const double d = (truth.markers[m].position - templ.markers[m].position).norm();
+    if (templ.markers[m].segment == 2 && d > moved) mi = static_cast<int>(m), moved = d;
+  }
+  ASSERT_GE(mi, 0);
+  ASSERT_GT(moved, 0.005);
+  // Its corners as rays from one of three cameras in turn, 1 mm noise at the corner.
+  const Eigen::Vector3d cameras[3] = {{2.5, 1.0, 0.5}, {-0.5, 1.2, 2.5}, {-2.0, 0.8, -1.5}};
+  std::mt19937 rng(5);
+  std::normal_distribution<double> noise(0, 0.001);
+  Take rays_only = take, dropped = take;
+  for (size_t f = 0; f < take.frames.size(); ++f) {
+    for (Take* t : {&rays_only, &dropped}) {
+      auto& ms = t->frames[f].markers;
+      ms.erase(std::remove_if(ms.begin(), ms.end(),
+                              [&](const MarkerObservation& o) { return o.marker == mi; }),
+               ms.end());
+    }
+    const auto world = ComputeWorldFrames(truth, take.truth[f]);
+    const int cam = static_cast<int>(f % 3);
+    for (int c = 0; c < 4; ++c) {
+      const Eigen::Vector3d x =
+          world[truth.markers[mi].segment] * truth.markers[mi].CornerInSegment(c) +
+          Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+      RayObservation r;
+      r.marker = mi;
+      r.corner = c;
+      r.camera = cam;
+      r.origin_in_world = cameras[cam];
+      r.direction_in_world = (x - cameras[cam]).normalized();
+      rays_only.frames[f].rays.push_back(r);
+    }
+  }
+  SubjectCalibrationOptions o;
+  o.frames = 30;
+  SubjectCalibrationSummary sum;
+  const auto initial = TemplatePoses(templ, dropped);
+  const Skeleton with_rays = CalibrateSubject(templ, rays_only.frames, initial, o, &sum);
+  const Skeleton without = CalibrateSubject(templ, dropped.frames, initial, o, &sum);
+  const double e_rays = (with_rays.markers[mi].position - truth.markers[mi].position).norm();
+  const double e_without = (without.markers[mi].position - truth.markers[mi].position).norm();
+  std::cout << "[ figures  ] shank tag " << mi << ": template " << moved * 1000
+            << " mm off, calibrated without its rays " << e_without * 1000 << " mm, with "
+            << e_rays * 1000 << " mm\n";
+  EXPECT_NEAR(e_without, moved, 1e-9);  // not seen: held at the template
+  EXPECT_LT(e_rays, 0.002);
+  EXPECT_LT(LengthError(with_rays, truth, 3), 0.01);
 }
 
 TEST(SubjectCalibration, ExactTemplateStaysPut) {
@@ -397,6 +455,23 @@ TEST(CostFunctions, SubjectCalibrationCostsPassTheGradientChecker) {
       EXPECT_LT((r.residuals.segment<3>(3 * k) - std::sqrt(weights[k]) * (x - observed[k])).norm(),
                 1e-12)
           << "trial " << t << " corner " << k;
+    }
+    // The same tag seen by one camera: each corner's offset from its ray (origin `observed`).
+    std::vector<Eigen::Vector3d> directions;
+    for (int k = 0; k < 4; ++k)
+      directions.push_back(Eigen::Vector3d(u(rng), u(rng), 1 + u(rng)).normalized());
+    std::unique_ptr<ceres::CostFunction> ray(internal::NewCalibrationRayCost(
+        internal::MakeChain(s, mk.segment), corners_in_tag, observed, directions, weights));
+    ceres::GradientChecker ray_checker(ray.get(), &manifolds, nd);
+    ray_checker.Probe(params.data(), 1e-6, &r);
+    ASSERT_TRUE(r.return_value);
+    worst = std::max(worst, WorstJacobianError(r));
+    for (int k = 0; k < 4; ++k) {
+      const Eigen::Vector3d v =
+          frames[mk.segment] * moved.markers[mi].CornerInSegment(k) - observed[k];
+      const Eigen::Vector3d off = v - directions[k] * directions[k].dot(v);
+      EXPECT_LT((r.residuals.segment<3>(3 * k) - std::sqrt(weights[k]) * off).norm(), 1e-12)
+          << "ray trial " << t << " corner " << k;
     }
   }
   // Automatic derivatives against Ridders' differences: ~1e-10 of the Jacobian's size.

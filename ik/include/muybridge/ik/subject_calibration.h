@@ -86,6 +86,14 @@ struct SubjectCalibrationOptions {
   // human's 9 cm neck -> head is estimated (0.18 % off on noiseless markers of the human-rom
   // trial; held at 0.1 m it stayed 5.1 % off).
   double min_length_m = 0.06;
+  // The rays of the tags one camera saw (FrameObservations::rays, --fit hybrid) join the fit
+  // for a tag triangulated in a chosen frame, or one whose rays, turned into its segment's
+  // frame by the warm starts, come from directions that fix its place: the smallest
+  // eigenvalue of Σ(I − d·dᵀ) at least (rays)·sin²(min_ray_spread_deg / 2), as two
+  // directions this far apart give. One camera facing a still foot (the human-rom trial's
+  // right toe tag) leaves the tag's depth to the priors; its rays moved it 27 mm (the
+  // template was 6 mm off) and turned the walk's toe 7°.
+  double min_ray_spread_deg = 20;
   bool estimate_uncertainty = true;  // length_sigma, length_observable
   double observable_ratio = 0.5;     // observable: priors' share of the variance < ratio²
   int max_iterations = 100;
