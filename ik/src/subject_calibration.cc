@@ -3,13 +3,13 @@
 
 #include <ceres/ceres.h>
 
-#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <map>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 #include "muybridge/capture/io.h"
 #include "muybridge/ik/kinematics.h"
@@ -31,8 +31,8 @@ bool SubjectCalibrationOptions::IsValid(std::string* error) const {
   if (!(marker_rotation_prior_weight >= 0))
     return fail("marker_rotation_prior_weight must be >= 0");
   if (!(min_length_m >= 0)) return fail("min_length_m must be >= 0");
-  if (!(min_ray_spread_deg >= 0 && min_ray_spread_deg <= 180))
-    return fail("min_ray_spread_deg must be in [0, 180]");
+  if (!(repeated_view_deg >= 0 && repeated_view_deg <= 180))
+    return fail("repeated_view_deg must be in [0, 180]");
   if (!(min_scale > 0 && min_scale < 1 && max_scale > 1))
     return fail("need 0 < min_scale < 1 < max_scale");
   if (!(observable_ratio > 0 && observable_ratio <= 1))
@@ -193,37 +193,35 @@ std::vector<int> ScaleGroups(const Skeleton& s, const SubjectCalibrationOptions&
   return group;
 }
 
-// Per marker, whether its rays join the calibration (SubjectCalibrationOptions::
-// min_ray_spread_deg): it is triangulated in a chosen frame, or its rays' directions in its
-// segment's frame (by the warm starts) spread enough to fix its place.
-std::vector<char> RaysThatJoin(const Skeleton& s, const std::vector<FrameObservations>& frames,
-                               const std::vector<Eigen::VectorXd>& poses,
-                               const std::vector<int>& chosen, const SubjectCalibrationOptions& o) {
-  const size_t n = s.markers.size();
-  std::vector<char> join(n, 0);
-  std::vector<Eigen::Matrix3d> info(n, Eigen::Matrix3d::Zero());
-  std::vector<int> count(n, 0);
-  for (int i : chosen) {
-    for (const auto& m : frames[i].markers)
-      if (internal::Usable(s, m)) join[m.marker] = 1;
+// Per (chosen frame index, marker, camera) of the rays: 1/k, k the number of chosen frames in
+// which the same camera saw the same tag from within `dup_deg` of that direction in the
+// tag's segment frame (its own included). Empty when dup_deg is 0 (every view weighs 1).
+std::map<std::tuple<int, int, int>, double> RepeatedViewWeights(
+    const Skeleton& s, const std::vector<FrameObservations>& frames,
+    const std::vector<Eigen::VectorXd>& poses, const std::vector<int>& chosen, double dup_deg) {
+  std::map<std::tuple<int, int, int>, double> w;
+  if (!(dup_deg > 0)) return w;
+  std::map<std::pair<int, int>, std::vector<std::pair<int, Eigen::Vector3d>>> views;
+  for (size_t fi = 0; fi < chosen.size(); ++fi) {
+    const int i = chosen[fi];
     if (frames[i].rays.empty() || poses[i].size() != s.num_dofs()) continue;
     const auto world = ComputeWorldFrames(s, poses[i]);
-    for (const auto& r : frames[i].rays) {
-      if (!internal::UsableRay(s, r)) continue;
-      const Eigen::Vector3d d =
-          (world[s.markers[r.marker].segment].R.transpose() * r.direction_in_world).normalized();
-      info[r.marker] += Eigen::Matrix3d::Identity() - d * d.transpose();
-      ++count[r.marker];
+    std::map<std::pair<int, int>, Eigen::Vector3d> sum;
+    for (const auto& r : frames[i].rays)
+      if (internal::UsableRay(s, r)) {
+        auto it = sum.emplace(std::make_pair(r.marker, r.camera), Eigen::Vector3d::Zero()).first;
+        it->second += world[s.markers[r.marker].segment].R.transpose() * r.direction_in_world;
+      }
+    for (const auto& [key, d] : sum) views[key].push_back({static_cast<int>(fi), d.normalized()});
+  }
+  const double c = std::cos(dup_deg * M_PI / 180);
+  for (const auto& [key, list] : views)
+    for (const auto& [fi, d] : list) {
+      int k = 0;
+      for (const auto& other : list) k += d.dot(other.second) >= c;
+      w[{fi, key.first, key.second}] = 1.0 / std::max(k, 1);
     }
-  }
-  const double h = std::sin(o.min_ray_spread_deg * M_PI / 360);
-  for (size_t m = 0; m < n; ++m) {
-    if (join[m] || count[m] == 0) continue;
-    const double smallest =
-        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(info[m]).eigenvalues()[0];
-    join[m] = smallest >= count[m] * h * h;
-  }
-  return join;
+  return w;
 }
 
 int DistinctUsableMarkers(const Skeleton& s, const FrameObservations& f) {
@@ -345,7 +343,8 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
         new ceres::CauchyLoss(options.robust_scale_m * std::sqrt(static_cast<double>(corners))),
         blocks);
   };
-  const std::vector<char> rays_join = RaysThatJoin(s, frames, initial_poses, chosen, options);
+  const auto repeat =
+      RepeatedViewWeights(s, frames, initial_poses, chosen, options.repeated_view_deg);
   for (size_t fi = 0; fi < chosen.size(); ++fi) {
     const FrameObservations& f = frames[chosen[fi]];
     const Eigen::VectorXd& q0 = initial_poses[chosen[fi]];
@@ -369,24 +368,26 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
                                                  std::move(observed), weights),
               by_marker[mi].size());
     }
-    // The tags one camera saw (--fit hybrid's rays), one block per camera and tag: a tag on
-    // the far side of a line rig's subject (the horse's cannon and pastern fronts) is rarely
-    // triangulated, and held at its template placement (2 cm off, 10 % subject error) its
-    // rays tilted the pastern by up to 6° in the hybrid fit.
+    // The tags one camera saw (--fit hybrid's rays), one block per camera and tag, weighted
+    // down where the camera saw the tag the same way in other frames (repeated_view_deg): a
+    // tag on the far side of a line rig's subject (the horse's cannon and pastern fronts) is
+    // rarely triangulated, and held at its template placement (2 cm off, 10 % subject error)
+    // its rays tilted the pastern by up to 6° in the hybrid fit.
     std::map<std::pair<int, int>, std::vector<const RayObservation*>> rays;  // (marker, camera)
     for (const auto& r : f.rays)
-      if (internal::UsableRay(s, r) && rays_join[r.marker])
-        rays[{r.marker, r.camera}].push_back(&r);
+      if (internal::UsableRay(s, r)) rays[{r.marker, r.camera}].push_back(&r);
     for (const auto& [key, group] : rays) {
       const int mi = key.first;
       marker_seen[mi] = 1;
       std::vector<Eigen::Vector3d> corners_in_tag, origins, directions;
       std::vector<double> weights;
+      auto it = repeat.find({static_cast<int>(fi), mi, key.second});
+      const double once = it != repeat.end() ? it->second : 1.0;
       for (const RayObservation* r : group) {
         corners_in_tag.push_back(Marker::CornerInTag(r->corner, s.markers[mi].size));
         origins.push_back(r->origin_in_world);
         directions.push_back(r->direction_in_world);
-        weights.push_back(r->weight);
+        weights.push_back(r->weight * once);
       }
       add_tag(fi, mi,
               internal::NewCalibrationRayCost(chains[mi], std::move(corners_in_tag),

@@ -196,6 +196,68 @@ TEST(SubjectCalibration, PlacesATagThatOnlyOneCameraSaw) {
   EXPECT_LT(LengthError(with_rays, truth, 3), 0.01);
 }
 
+// Views that one camera had of a tag the same way in many frames (a still foot) share their
+// corners' errors: they count as one view (repeated_view_deg), so a bias common to them moves
+// the tag far less than at full weight.
+TEST(SubjectCalibration, CountsRepeatedViewsOnce) {
+  const Skeleton templ = MakeLeg();
+  const Skeleton truth = Perturb(templ, 7);
+  Take take = MakeTake(truth, 30, 0.001, 11);
+  int mi = -1;
+  for (size_t m = 0; m < templ.markers.size(); ++m)
+    if (templ.markers[m].segment == 2) mi = static_cast<int>(m);
+  ASSERT_GE(mi, 0);
+  // 30 more frames swaying about frame 0's pose (each rotation within 0.5°).
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> sway(-Deg(0.5), Deg(0.5));
+  for (int f = 0; f < 30; ++f) {
+    Eigen::VectorXd q = take.truth[0];
+    for (int k = 3; k < q.size(); ++k) q[k] += sway(rng);
+    FrameObservations obs = Synthesize(truth, q, 30 + f);
+    testing::AddNoise(&obs, 0.001, &rng);
+    take.frames.push_back(obs);
+    take.truth.push_back(q);
+  }
+  // The shank tag: no triangulated corner; one camera sees it in the swaying frames only,
+  // its corners drawn 3 % towards its centre (a detector's bias at that view: the tag looks
+  // small, so farther away).
+  const double shrink = 0.03;
+  const Eigen::Vector3d camera(2.5, 1.0, 0.5);
+  for (size_t f = 0; f < take.frames.size(); ++f) {
+    auto& ms = take.frames[f].markers;
+    ms.erase(std::remove_if(ms.begin(), ms.end(),
+                            [&](const MarkerObservation& o) { return o.marker == mi; }),
+             ms.end());
+    if (f < 30) continue;
+    const auto world = ComputeWorldFrames(truth, take.truth[f]);
+    const Frame<double>& w = world[truth.markers[mi].segment];
+    const Eigen::Vector3d centre = w * truth.markers[mi].position;
+    for (int c = 0; c < 4; ++c) {
+      const Eigen::Vector3d x = w * truth.markers[mi].CornerInSegment(c);
+      RayObservation r;
+      r.marker = mi;
+      r.corner = c;
+      r.origin_in_world = camera;
+      r.direction_in_world = (centre + (1 - shrink) * (x - centre) - camera).normalized();
+      take.frames[f].rays.push_back(r);
+    }
+  }
+  const auto initial = TemplatePoses(templ, take);
+  SubjectCalibrationOptions o;
+  o.frames = 60;
+  SubjectCalibrationSummary sum;
+  const Skeleton once = CalibrateSubject(templ, take.frames, initial, o, &sum);
+  o.repeated_view_deg = 0;
+  const Skeleton each = CalibrateSubject(templ, take.frames, initial, o, &sum);
+  auto error = [&](const Skeleton& found) {
+    return (found.markers[mi].position - truth.markers[mi].position).norm();
+  };
+  std::cout << "[ figures  ] shank tag " << mi << ": template " << error(templ) * 1000
+            << " mm off; calibrated, the 30 repeated views counted once " << error(once) * 1000
+            << " mm, each counted " << error(each) * 1000 << " mm\n";
+  EXPECT_LT(error(once), 0.5 * error(each));
+}
+
 TEST(SubjectCalibration, ExactTemplateStaysPut) {
   const Skeleton templ = MakeLeg();
   const Take take = MakeTake(templ, 40, 0.001, 5);

@@ -86,14 +86,14 @@ struct SubjectCalibrationOptions {
   // human's 9 cm neck -> head is estimated (0.18 % off on noiseless markers of the human-rom
   // trial; held at 0.1 m it stayed 5.1 % off).
   double min_length_m = 0.06;
-  // The rays of the tags one camera saw (FrameObservations::rays, --fit hybrid) join the fit
-  // for a tag triangulated in a chosen frame, or one whose rays, turned into its segment's
-  // frame by the warm starts, come from directions that fix its place: the smallest
-  // eigenvalue of Σ(I − d·dᵀ) at least (rays)·sin²(min_ray_spread_deg / 2), as two
-  // directions this far apart give. One camera facing a still foot (the human-rom trial's
-  // right toe tag) leaves the tag's depth to the priors; its rays moved it 27 mm (the
-  // template was 6 mm off) and turned the walk's toe 7°.
-  double min_ray_spread_deg = 20;
+  // The rays of the tags one camera saw (FrameObservations::rays, --fit hybrid) join the fit.
+  // Views of a tag that its camera saw from within repeated_view_deg of one direction in the
+  // tag's segment frame (by the warm starts) count as one: each of k such views weighs 1/k.
+  // Repeated views share their corners' errors, which do not average out: one camera facing
+  // the human-rom trial's still right foot saw its toe tag 37 times the same way, and at
+  // full weight their rays moved the tag 27 mm (the template was 6 mm off) and turned the
+  // walk paired with the trial 7° at the toe; weighted so, the tag is 0.6 mm off. 0: off.
+  double repeated_view_deg = 5;
   bool estimate_uncertainty = true;  // length_sigma, length_observable
   double observable_ratio = 0.5;     // observable: priors' share of the variance < ratio²
   int max_iterations = 100;
