@@ -21,6 +21,7 @@ endif()
 if(MUYBRIDGE_BUILD_TESTS)
   add_executable(muybridge_tracking_test tests/tracking_test.cc tests/small_tags_test.cc)
   target_link_libraries(muybridge_tracking_test PRIVATE muybridge_tracking GTest::gtest_main)
+  target_include_directories(muybridge_tracking_test PRIVATE src)  # track_internal.h
   add_test(NAME tracking COMMAND muybridge_tracking_test)
 endif()
 

@@ -413,9 +413,12 @@ std::vector<char> UnobservedJoints(const Skeleton& s, const FrameObservations& o
 // pose (or, before any, the rest pose of InitialPose), however far the joint moved since. On
 // a line rig, where a camera sees the subject only part of the time, whole limbs go unseen
 // for a few frames as the subject enters and leaves the views. Such a joint's DOFs take,
-// instead, the values interpolated (linearly, by frame number) between the nearest solved
-// frames before and after in which it is observed, or those of the nearest one when it is
+// instead, the values interpolated by frame number between the nearest solved frames before
+// and after in which it is observed (a cubic Hermite, its tangents from the observed frames
+// beyond them, where there are such; else linearly), or those of the nearest one when it is
 // observed on one side only. The fit is unchanged: those DOFs move no observed marker.
+// Standard horse take with 30 % of the detections dropped (ik/bench/dropout.py seeds 1-3):
+// linear 0.245 / 0.211 / 0.218°, cubic 0.250 / 0.207 / 0.199°; full data 0.164 -> 0.162°.
 void FillUnobservedJoints(const Skeleton& s, const std::vector<FrameObservations>& frames,
                           std::vector<FrameResult>* results) {
   std::vector<std::vector<char>> unobserved(results->size());
@@ -445,10 +448,11 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
     const int o = s.dof_offset(j), n = RotationDofs(s.joints[j].type);
     auto observed = [&](int i) { return !solved[i].flagged && !unobserved[i][j]; };
     const int count = static_cast<int>(solved.size());
-    int prev = -1;
+    int prev = -1, prev2 = -1;
     for (int i = 0; i < count; ++i) {
       if (solved[i].flagged) continue;
       if (observed(i)) {
+        prev2 = prev;
         prev = i;
         continue;
       }
@@ -457,11 +461,22 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
       if (next == count) next = -1;
       if (prev < 0 && next < 0) break;  // never observed: nothing to go by
       Eigen::VectorXd& q = (*results)[i].pose;
-      if (prev >= 0 && next >= 0) {
-        const double a = static_cast<double>(solved[i].frame - solved[prev].frame) /
-                         (solved[next].frame - solved[prev].frame);
-        q.segment(o, n) =
-            (1 - a) * solved[prev].pose.segment(o, n) + a * solved[next].pose.segment(o, n);
+      int next2 = next < 0 ? count : next + 1;
+      while (next2 < count && !observed(next2)) ++next2;
+      auto t = [&](int k) { return static_cast<double>(solved[k].frame); };
+      auto x = [&](int k) { return solved[k].pose.segment(o, n); };
+      if (prev >= 0 && next >= 0 && prev2 >= 0 && next2 < count) {
+        // Cubic Hermite between prev and next, the tangents by the observed frames on either
+        // side (Catmull-Rom): through a gallop's fold a linear fill was 4° off in one frame.
+        const double h = t(next) - t(prev), u = (t(i) - t(prev)) / h;
+        const Eigen::VectorXd m0 = (x(next) - x(prev2)) / (t(next) - t(prev2)) * h;
+        const Eigen::VectorXd m1 = (x(next2) - x(prev)) / (t(next2) - t(prev)) * h;
+        const double u2 = u * u, u3 = u2 * u;
+        q.segment(o, n) = (2 * u3 - 3 * u2 + 1) * x(prev) + (u3 - 2 * u2 + u) * m0 +
+                          (-2 * u3 + 3 * u2) * x(next) + (u3 - u2) * m1;
+      } else if (prev >= 0 && next >= 0) {
+        const double a = (t(i) - t(prev)) / (t(next) - t(prev));
+        q.segment(o, n) = (1 - a) * x(prev) + a * x(next);
       } else {
         q.segment(o, n) = solved[prev >= 0 ? prev : next].pose.segment(o, n);
       }

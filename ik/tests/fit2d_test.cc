@@ -176,8 +176,10 @@ TEST(Fit2d, UnobservedLimbsInterpolateBetweenObservedFrames) {
   const int ankle = fx.s.dof_offset(3);
   for (int f : {19, 20, 21}) {
     ASSERT_FALSE(res[f].flagged) << res[f].flag_reason;
-    const double a = (f - 18) / 4.0;
-    EXPECT_NEAR(res[f].pose[ankle], (1 - a) * res[18].pose[ankle] + a * res[22].pose[ankle], 1e-9)
+    EXPECT_NEAR(res[f].pose[ankle],
+                testing::CatmullRomFill(f, 17, res[17].pose[ankle], 18, res[18].pose[ankle], 22,
+                                        res[22].pose[ankle], 23, res[23].pose[ankle]),
+                1e-9)
         << f;
   }
   // Held at frame 18's angle the ankle would be 2.4° off at frame 20; the interpolation lands

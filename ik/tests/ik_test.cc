@@ -958,9 +958,9 @@ TEST(SolveSequence, WarmStartsFlagsAndSummarises) {
 }
 
 // A joint whose subtree has no observation in a frame (the limb out of view) takes the values
-// interpolated between the nearest frames that observe it, or held from the nearest one at the
-// ends of the take, not the rest pose or the last pose. The gait's ankle swings ±11°, so the
-// old rest pose (0) would be off by degrees; the lerp of two exact solves is exact to 1e-9.
+// interpolated between the nearest frames that observe it (a cubic through the two on either
+// side), or held from the nearest one at the ends of the take, not the rest pose or the last
+// pose. The gait's ankle swings ±11°, so the old rest pose (0) would be off by degrees.
 TEST(SolveSequence, UnobservedLimbsInterpolateBetweenObservedFrames) {
   const Skeleton s = MakeLeg();
   const auto truth = GaitPoses(s, 12);
@@ -984,16 +984,24 @@ TEST(SolveSequence, UnobservedLimbsInterpolateBetweenObservedFrames) {
   for (int f : {0, 1, 2}) EXPECT_EQ(res[f].pose[ankle], res[3].pose[ankle]) << f;
   for (int f : {10, 11}) EXPECT_EQ(res[f].pose[ankle], res[9].pose[ankle]) << f;
   for (int f : {5, 6, 7}) {
-    const double a = (f - 4) / 4.0;
     for (int d : {knee, ankle})
-      EXPECT_NEAR(res[f].pose[d], (1 - a) * res[4].pose[d] + a * res[8].pose[d], 1e-9) << f;
+      EXPECT_NEAR(res[f].pose[d],
+                  testing::CatmullRomFill(f, 3, res[3].pose[d], 4, res[4].pose[d], 8,
+                                          res[8].pose[d], 9, res[9].pose[d]),
+                  1e-9)
+          << f;
     // The observed joints keep their exact fit.
     EXPECT_LT((res[f].pose.head(knee) - truth[f].head(knee)).cwiseAbs().maxCoeff(), 1e-4) << f;
     EXPECT_LT(res[f].rms_m, 1e-5) << f;
   }
   for (int f : {3, 4, 8, 9}) EXPECT_LT(MaxAngleError(res[f].pose, truth[f]), 1e-4) << f;
-  // Gait angles are smooth: the interpolation lands within 0.5° where a hold drifts further.
+  // Gait angles are smooth: the interpolation lands within 0.5° where a hold drifts further,
+  // and the cubic nearer than the line through frames 4 and 8.
   EXPECT_LT(std::abs(res[6].pose[ankle] - truth[6][ankle]), Deg(0.5));
+  for (int d : {knee, ankle})
+    EXPECT_LT(std::abs(res[6].pose[d] - truth[6][d]),
+              std::abs((res[4].pose[d] + res[8].pose[d]) / 2 - truth[6][d]))
+        << d;
   EXPECT_GT(std::abs(truth[0][ankle]), Deg(1));  // the rest pose would be wrong here
 }
 

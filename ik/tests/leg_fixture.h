@@ -154,4 +154,15 @@ inline void AddNoise(FrameObservations* obs, double sigma_m, std::mt19937* rng) 
   for (auto& o : obs->markers) o.x_in_world += Eigen::Vector3d(n(*rng), n(*rng), n(*rng));
 }
 
+// The fill of an unobserved joint's DOF at frame t between observed frames t1 < t < t2 with
+// observed neighbours t0 < t1 and t3 > t2 (SolveSequence): a cubic Hermite from x1 to x2
+// whose tangents are the slopes (x2 − x0)/(t2 − t0) and (x3 − x1)/(t3 − t1).
+inline double CatmullRomFill(double t, double t0, double x0, double t1, double x1, double t2,
+                             double x2, double t3, double x3) {
+  const double h = t2 - t1, u = (t - t1) / h, u2 = u * u, u3 = u2 * u;
+  const double m1 = (x2 - x0) / (t2 - t0) * h, m2 = (x3 - x1) / (t3 - t1) * h;
+  return (2 * u3 - 3 * u2 + 1) * x1 + (u3 - 2 * u2 + u) * m1 + (-2 * u3 + 3 * u2) * x2 +
+         (u3 - u2) * m2;
+}
+
 }  // namespace muybridge::ik::testing

@@ -582,6 +582,11 @@ void TemporalTracker::FlowGroup(const cv::Mat& prev, const cv::Mat& grey,
       q.corners[k] = cv::Point2d(to[j]);
     }
     if (ok && !linear.empty()) FitTagEdges(linear, &q.corners);
+    if (ok && t_.flow_max_affine_px > 0) {
+      std::array<cv::Point2d, 4> start;
+      for (int k = 0; k < 4; ++k) start[k] = cv::Point2d(from[4 * i + k]);
+      ok = AffineMisfitPx(start, q.corners) <= t_.flow_max_affine_px;
+    }
     for (cv::Point2d& p : q.corners) p += cv::Point2d(offset);
     if (ok && RejectReason(q, grey.size(), options_.filter).empty()) result[ids[i]] = q.corners;
   }
@@ -863,6 +868,28 @@ void TemporalTracker::Finish() {
 }
 
 }  // namespace
+
+double AffineMisfitPx(const std::array<cv::Point2d, 4>& from,
+                      const std::array<cv::Point2d, 4>& to) {
+  cv::Mat A(8, 6, CV_64F, cv::Scalar(0)), b(8, 1, CV_64F);
+  for (int k = 0; k < 4; ++k) {
+    for (int r = 0; r < 2; ++r) {
+      double* row = A.ptr<double>(2 * k + r);
+      row[3 * r + 0] = from[k].x;
+      row[3 * r + 1] = from[k].y;
+      row[3 * r + 2] = 1;
+    }
+    b.at<double>(2 * k) = to[k].x;
+    b.at<double>(2 * k + 1) = to[k].y;
+  }
+  cv::Mat m;
+  if (!cv::solve(A, b, m, cv::DECOMP_SVD)) return std::numeric_limits<double>::infinity();
+  const cv::Mat r = A * m - b;
+  double worst = 0;
+  for (int k = 0; k < 4; ++k)
+    worst = std::max(worst, std::hypot(r.at<double>(2 * k), r.at<double>(2 * k + 1)));
+  return worst;
+}
 
 void TrackCameraTemporal(const std::filesystem::path& video_dir, const std::string& camera,
                          const TrackOptions& options, const AprilTagDetector& detector,

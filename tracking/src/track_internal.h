@@ -70,6 +70,11 @@ void ForEachCamera(const std::filesystem::path& video_dir, const std::vector<std
 bool CutByCropEdge(const TagDetection& d, const cv::Rect& crop, const cv::Size& image,
                    const DetectionFilter& filter);
 
+// The largest distance of `to`'s corners from the affine map of `from` that fits them best
+// (least squares: 6 unknowns for 8 coordinates), in pixels: how far a flowed quad moved
+// otherwise than a distant plane does (TemporalOptions::flow_max_affine_px).
+double AffineMisfitPx(const std::array<cv::Point2d, 4>& from, const std::array<cv::Point2d, 4>& to);
+
 // The per-camera loops: every frame full-frame, or temporal tracking.
 void TrackCameraFullFrame(const std::filesystem::path& video_dir, const std::string& camera,
                           const TrackOptions& options, const AprilTagDetector& detector,

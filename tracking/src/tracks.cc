@@ -221,6 +221,7 @@ bool TemporalOptions::IsValid(std::string* error) const {
   }
   if (flow_levels < 0 || flow_levels > 6) return Fail(error, "temporal.flow_levels must be 0..6");
   if (!(flow_max_fb_px > 0)) return Fail(error, "temporal.flow_max_fb_px must be > 0");
+  if (!(flow_max_affine_px >= 0)) return Fail(error, "temporal.flow_max_affine_px must be >= 0");
   if (!(flow_max_shape_change >= 0)) {
     return Fail(error, "temporal.flow_max_shape_change must be >= 0");
   }

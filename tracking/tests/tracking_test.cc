@@ -24,6 +24,7 @@
 #include "muybridge/tracking/offsets.h"
 #include "muybridge/tracking/tracks.h"
 #include "muybridge/tracking/trajectories.h"
+#include "track_internal.h"
 
 namespace muybridge::tracking {
 namespace {
@@ -1235,6 +1236,30 @@ TEST(TemporalTracking, RegionAndIdlePassesFindNewcomersEarly) {
   EXPECT_EQ(summary.backfilled, 7);
 }
 
+// A flowed quad is kept only if its corners moved as a distant plane does (an affine map of
+// the quad they were flowed from); one corner the flow lost breaks that.
+TEST(TemporalTracking, AffineMisfitFindsACornerTheFlowLost) {
+  const std::array<cv::Point2d, 4> from = {cv::Point2d(100, 100), cv::Point2d(130, 102),
+                                           cv::Point2d(128, 131), cv::Point2d(99, 129)};
+  // Turned 20°, squashed, sheared and moved: exactly affine.
+  const double c = std::cos(0.35), s = std::sin(0.35);
+  std::array<cv::Point2d, 4> to;
+  for (int k = 0; k < 4; ++k) {
+    const cv::Point2d p = from[k];
+    to[k] = cv::Point2d(0.9 * (c * p.x - s * p.y) + 0.1 * p.y + 40, 0.7 * (s * p.x + c * p.y) - 12);
+  }
+  EXPECT_LT(internal::AffineMisfitPx(from, to), 1e-9);
+  // Flow noise of 0.2 px per corner stays well under the 1 px default.
+  std::array<cv::Point2d, 4> noisy = to;
+  const double d[4][2] = {{0.2, -0.1}, {-0.15, 0.2}, {0.1, 0.1}, {-0.2, -0.15}};
+  for (int k = 0; k < 4; ++k) noisy[k] += cv::Point2d(d[k][0], d[k][1]);
+  EXPECT_LT(internal::AffineMisfitPx(from, noisy), 0.3);
+  // One corner 5 px off (the horse's pastern tag tracked in cam10, frame 45: 5.9 px).
+  std::array<cv::Point2d, 4> lost = to;
+  lost[0] += cv::Point2d(4, -3);
+  EXPECT_GT(internal::AffineMisfitPx(from, lost), TemporalOptions{}.flow_max_affine_px);
+}
+
 TEST(TemporalTracking, OptionsAreChecked) {
   TrackOptions options;
   std::string error;
@@ -1243,6 +1268,9 @@ TEST(TemporalTracking, OptionsAreChecked) {
   EXPECT_FALSE(options.IsValid(&error));
   options = TrackOptions();
   options.temporal_options.flow_window_px = 20;
+  EXPECT_FALSE(options.IsValid(&error));
+  options = TrackOptions();
+  options.temporal_options.flow_max_affine_px = -1;
   EXPECT_FALSE(options.IsValid(&error));
   options = TrackOptions();
   options.filter.max_edge_ratio = 0.5;

@@ -161,8 +161,9 @@ Eigen::VectorXd InitialPose(const Skeleton& s, const FrameObservations& obs);
 // no usable observations are flagged (their pose: the last solved one). A joint that
 // nothing on its segment or below observes in a solved frame (a limb out of every view as
 // the subject enters or leaves a line rig's cameras) takes DOFs interpolated between the
-// nearest solved frames that observe it (the nearest one's at the ends of the take),
-// clamped to its limits; the fit is unchanged. Fills `summary`.
+// nearest solved frames that observe it (a cubic Hermite whose tangents come from the next
+// observed frames out, Catmull-Rom; linear without them; the nearest one's at the ends of
+// the take), clamped to its limits; the fit is unchanged. Fills `summary`.
 std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
                                        const std::vector<FrameObservations>& frames,
                                        IkSummary* summary);

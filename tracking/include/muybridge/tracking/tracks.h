@@ -184,6 +184,11 @@ struct TemporalOptions {
   int flow_window_px = 21;      // cv::calcOpticalFlowPyrLK window side
   int flow_levels = 3;          // pyramid levels above the base
   double flow_max_fb_px = 2.0;  // forward-backward disagreement allowed per corner
+  // A flowed quad whose corners moved, from the quad they were flowed from, by more than
+  // this (pixels) off the affine map that best explains all four is lost, not tracked (0:
+  // no check). A tag a few dozen pixels wide, metres away, moves between frames by an
+  // affine map (weak perspective); one corner that the flow lost is not.
+  double flow_max_affine_px = 1.0;
   int max_flow_frames = 5;      // consecutive frames a tag may be followed by flow
   // A flowed quad whose edges or diagonals differ from the tag's last detected quad by more
   // than this fraction is lost, not tracked (0: no check). Standard take at 0.15 with
