@@ -11,6 +11,9 @@
 //              solver's 1 cm, so that a tag's gross errors — 12-34 mm in a few frames of
 //              the trial's trunk and neck tags — count little against the few-mm changes
 //              a length makes)
+//              + the same over the rays of the tags one camera saw (FrameObservations::rays,
+//              --fit hybrid): each corner's offset from its ray, a camera's repeated views
+//              of a tag counting as one (repeated_view_deg)
 //              + length prior      (length_prior_weight · (s_j − 1)·|template offset_j|)²
 //              + position prior    (marker_position_prior_weight · |p_m − p_template|)²
 //              + rotation prior    (marker_rotation_prior_weight · angle(q_template⁻¹ q_m))².
