@@ -524,6 +524,22 @@ std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
     }
     results.push_back(std::move(r));
   }
+  // The first solved frame started from InitialPose, the rest pose placed by a rigid fit, with
+  // no neighbour to stay near: a limb that only rays placed there could settle in a wrong
+  // minimum (with 30 % of the standard horse take's detections dropped, a hind fetlock came
+  // out 20° off in frame 0, its neighbours within 1°). It is solved again as every other
+  // frame is, from the next solved frame's pose and near it.
+  int first = -1, second = -1;
+  for (size_t i = 0; i < results.size() && second < 0; ++i)
+    if (!results[i].flagged) (first < 0 ? first : second) = static_cast<int>(i);
+  if (second >= 0) {
+    FrameResult r = solver.Solve(frames[first], results[second].pose, results[second].pose);
+    iterations += r.iterations;
+    if (!r.flagged) {
+      r.iterations += results[first].iterations;
+      results[first] = std::move(r);
+    }
+  }
   FillUnobservedJoints(s, frames, &results);
   if (summary) {
     summary->frames = static_cast<int>(frames.size());

@@ -1005,6 +1005,39 @@ TEST(SolveSequence, UnobservedLimbsInterpolateBetweenObservedFrames) {
   EXPECT_GT(std::abs(truth[0][ankle]), Deg(1));  // the rest pose would be wrong here
 }
 
+// The first solved frame is solved twice: from InitialPose (nothing before it), then again
+// from the next solved frame's pose and near it, as every other frame is; the second result
+// is kept. (A solver that returns its warm start shows which start each solve had.)
+TEST(SolveSequence, SolvesTheFirstFrameAgainFromItsNeighbour) {
+  class WarmStartSolver : public PoseSolver {
+   public:
+    FrameResult Solve(const FrameObservations& obs, const Eigen::VectorXd& initial,
+                      const Eigen::VectorXd& previous) override {
+      calls.push_back({obs.frame, previous.size() > 0});
+      FrameResult r;
+      r.frame = obs.frame;
+      r.pose = initial;
+      if (obs.frame == 1) r.pose[0] += 0.25;  // frame 1 "moves" the root
+      r.iterations = 1;
+      return r;
+    }
+    std::vector<std::pair<int, bool>> calls;  // frame, had a previous pose
+  };
+  const Skeleton s = MakeLeg();
+  const auto truth = GaitPoses(s, 3);
+  std::vector<FrameObservations> frames;
+  for (int f = 0; f < 3; ++f) frames.push_back(Synthesize(s, truth[f], f));
+  WarmStartSolver solver;
+  IkSummary sum;
+  const auto res = SolveSequence(s, solver, frames, &sum);
+  ASSERT_EQ(solver.calls.size(), 4u);
+  EXPECT_EQ(solver.calls[0], std::make_pair(0, false));  // from InitialPose
+  EXPECT_EQ(solver.calls[3], std::make_pair(0, true));   // again, near frame 1
+  EXPECT_EQ(res[0].pose, res[1].pose);                   // started from frame 1's pose
+  EXPECT_EQ(res[0].iterations, 2);
+  EXPECT_NEAR(sum.mean_iterations, 4.0 / 3, 1e-12);
+}
+
 TEST(Options, Validate) {
   std::string err;
   EXPECT_TRUE(IkOptions{}.IsValid(&err)) << err;

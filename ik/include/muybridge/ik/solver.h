@@ -157,7 +157,8 @@ Eigen::VectorXd InitialPose(const Skeleton& s, const FrameObservations& obs);
 
 // Solves every frame in order, each warm-started from the last solved one (previous = that
 // pose) carried on at the velocity of the last two when they are the frame's immediate
-// predecessors; until a frame is solved, from InitialPose with no previous pose. Frames with
+// predecessors; until a frame is solved, from InitialPose with no previous pose (the first
+// solved frame is then solved again from the next solved frame's pose and near it). Frames with
 // no usable observations are flagged (their pose: the last solved one). A joint that
 // nothing on its segment or below observes in a solved frame (a limb out of every view as
 // the subject enters or leaves a line rig's cameras) takes DOFs interpolated between the
