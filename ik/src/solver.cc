@@ -235,6 +235,14 @@ bool UsableRay(const Skeleton& s, const RayObservation& r) {
          r.direction_in_world.norm() > 1e-12;
 }
 
+std::map<std::pair<int, int>, std::vector<const RayObservation*>> RaysByCameraAndTag(
+    const Skeleton& s, const FrameObservations& obs) {
+  std::map<std::pair<int, int>, std::vector<const RayObservation*>> groups;
+  for (const auto& r : obs.rays)
+    if (UsableRay(s, r)) groups[{r.camera, r.marker}].push_back(&r);
+  return groups;
+}
+
 int DistinctMarkers(const Skeleton& s, const FrameObservations& obs) {
   std::set<int> m;
   for (const auto& o : obs.markers)

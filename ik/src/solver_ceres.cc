@@ -782,10 +782,7 @@ void CeresPoseSolver::UpdateMarkerBlocks(const FrameObservations& obs) {
 void CeresPoseSolver::UpdateRayBlocks(const FrameObservations& obs) {
   for (const TagBlock& t : ray_tags_) problem_->RemoveResidualBlock(t.id);
   ray_tags_.clear();
-  std::map<std::pair<int, int>, std::vector<const RayObservation*>> groups;  // (camera, marker)
-  for (const auto& r : obs.rays)
-    if (UsableRay(s_, r)) groups[{r.camera, r.marker}].push_back(&r);
-  for (const auto& [key, rays] : groups) {
+  for (const auto& [key, rays] : RaysByCameraAndTag(s_, obs)) {
     const int m = key.second;
     std::vector<Eigen::Vector3d> corners, origins, directions;
     std::vector<double> w;

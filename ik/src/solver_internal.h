@@ -9,6 +9,7 @@
 #include <Eigen/Geometry>
 #include <array>
 #include <cmath>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -316,6 +317,10 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
                           std::vector<FrameResult>* results);
 // Usable rays: a known marker, corner 0..3, weight > 0, finite origin, non-zero direction.
 bool UsableRay(const Skeleton& s, const RayObservation& r);
+// The usable rays of `obs` by (camera, marker): the corners one camera saw of one tag, which
+// share a residual block (and its loss) in the marker solver and the subject calibration.
+std::map<std::pair<int, int>, std::vector<const RayObservation*>> RaysByCameraAndTag(
+    const Skeleton& s, const FrameObservations& obs);
 int DistinctMarkers(const Skeleton& s, const FrameObservations& obs);
 // The median distance of the usable observations from the model at `pose` (0 if none).
 double MedianDistance(const Skeleton& s, const Eigen::VectorXd& pose, const FrameObservations& obs);

@@ -193,7 +193,7 @@ std::vector<int> ScaleGroups(const Skeleton& s, const SubjectCalibrationOptions&
   return group;
 }
 
-// Per (chosen frame index, marker, camera) of the rays: 1/k, k the number of chosen frames in
+// Per (chosen frame index, camera, marker) of the rays: 1/k, k the number of chosen frames in
 // which the same camera saw the same tag from within `dup_deg` of that direction in the
 // tag's segment frame (its own included). Empty when dup_deg is 0 (every view weighs 1).
 std::map<std::tuple<int, int, int>, double> RepeatedViewWeights(
@@ -206,13 +206,12 @@ std::map<std::tuple<int, int, int>, double> RepeatedViewWeights(
     const int i = chosen[fi];
     if (frames[i].rays.empty() || poses[i].size() != s.num_dofs()) continue;
     const auto world = ComputeWorldFrames(s, poses[i]);
-    std::map<std::pair<int, int>, Eigen::Vector3d> sum;
-    for (const auto& r : frames[i].rays)
-      if (internal::UsableRay(s, r)) {
-        auto it = sum.emplace(std::make_pair(r.marker, r.camera), Eigen::Vector3d::Zero()).first;
-        it->second += world[s.markers[r.marker].segment].R.transpose() * r.direction_in_world;
-      }
-    for (const auto& [key, d] : sum) views[key].push_back({static_cast<int>(fi), d.normalized()});
+    for (const auto& [key, group] : internal::RaysByCameraAndTag(s, frames[i])) {
+      Eigen::Vector3d d = Eigen::Vector3d::Zero();
+      for (const RayObservation* r : group) d += r->direction_in_world;
+      const Eigen::Matrix3d& R = world[s.markers[key.second].segment].R;
+      views[key].push_back({static_cast<int>(fi), (R.transpose() * d).normalized()});
+    }
   }
   const double c = std::cos(dup_deg * M_PI / 180);
   for (const auto& [key, list] : views)
@@ -373,15 +372,12 @@ Skeleton CalibrateSubject(const Skeleton& templ, const std::vector<FrameObservat
     // tag on the far side of a line rig's subject (the horse's cannon and pastern fronts) is
     // rarely triangulated, and held at its template placement (2 cm off, 10 % subject error)
     // its rays tilted the pastern by up to 6° in the hybrid fit.
-    std::map<std::pair<int, int>, std::vector<const RayObservation*>> rays;  // (marker, camera)
-    for (const auto& r : f.rays)
-      if (internal::UsableRay(s, r)) rays[{r.marker, r.camera}].push_back(&r);
-    for (const auto& [key, group] : rays) {
-      const int mi = key.first;
+    for (const auto& [key, group] : internal::RaysByCameraAndTag(s, f)) {
+      const int mi = key.second;
       marker_seen[mi] = 1;
       std::vector<Eigen::Vector3d> corners_in_tag, origins, directions;
       std::vector<double> weights;
-      auto it = repeat.find({static_cast<int>(fi), mi, key.second});
+      auto it = repeat.find({static_cast<int>(fi), key.first, mi});
       const double once = it != repeat.end() ? it->second : 1.0;
       for (const RayObservation* r : group) {
         corners_in_tag.push_back(Marker::CornerInTag(r->corner, s.markers[mi].size));
