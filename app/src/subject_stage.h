@@ -16,8 +16,8 @@
 
 namespace muybridge::app {
 
-// markers3d.csv as per-frame IK observations (frames 0..frames-1; gap-filled weight 0.5), as
-// RunSolve builds them.
+// markers3d.csv as per-frame IK observations (frames 0..frames-1; gap-filled samples left
+// out), as RunSolve builds them.
 std::vector<ik::FrameObservations> ReadMarkerFrames(const std::filesystem::path& markers3d_csv,
                                                     const ik::Skeleton& subject, int frames);
 // tracks2d.csv (reference clock) as per-frame 2D corner observations: corners 0-3 of the

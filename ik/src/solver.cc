@@ -420,13 +420,23 @@ std::vector<char> UnobservedJoints(const Skeleton& s, const FrameObservations& o
 // A solved frame leaves an unobserved joint where the minimal-motion term put it: the last
 // pose (or, before any, the rest pose of InitialPose), however far the joint moved since. On
 // a line rig, where a camera sees the subject only part of the time, whole limbs go unseen
-// for a few frames as the subject enters and leaves the views. Such a joint's DOFs take,
-// instead, the values interpolated by frame number between the nearest solved frames before
-// and after in which it is observed (a cubic Hermite, its tangents from the observed frames
-// beyond them, where there are such; else linearly), or those of the nearest one when it is
-// observed on one side only. The fit is unchanged: those DOFs move no observed marker.
-// Standard horse take with 30 % of the detections dropped (ik/bench/dropout.py seeds 1-3):
-// linear 0.245 / 0.211 / 0.218°, cubic 0.250 / 0.207 / 0.199°; full data 0.164 -> 0.162°.
+// for a few frames as the subject enters and leaves the views. Such a joint takes, instead,
+// a rotation interpolated by frame number between the nearest solved frames before and after
+// in which it is observed (a cubic Hermite in the tangent space at the earlier one, its
+// tangents from the observed frames beyond them, where there are such; else linearly), or the
+// nearest one's DOFs when it is observed on one side only. The fit is unchanged: those DOFs
+// move no observed marker.
+// What is interpolated is the segment's rotation in the world or the joint's own DOFs,
+// whichever the joint's observed frames show the smoother (less change of angular velocity
+// from frame to frame, in the world or under the parent). A galloping leg's segments follow
+// the hoof's path, smooth in the world, while their joint angles jerk as the leg straightens
+// and bends; a joint that moves smoothly itself under a jerking parent is the other case (the
+// synthetic human's range-of-motion trial drives Euler angles: a wrist filled by its rotation
+// under the forearm, not its angles, came out 3° off).
+// Standard horse take with 30 % of the detections dropped (ik/bench/dropout.py --seeds 1-13),
+// joint_angle_rmse_deg: joint angles alone, median 0.235° (1.46x the full data's 0.162°, 5
+// seeds over 1.5x); world rotations alone 0.213° (1.32x, 5 over); the smoother of the two
+// 0.210° (1.30x, 1 over: 1.54x). Full data 0.1616 -> 0.1617°.
 void FillUnobservedJoints(const Skeleton& s, const std::vector<FrameObservations>& frames,
                           std::vector<FrameResult>* results) {
   std::vector<std::vector<char>> unobserved(results->size());
@@ -452,42 +462,92 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
                           std::vector<FrameResult>* results) {
   const int nj = static_cast<int>(s.joints.size());
   const std::vector<FrameResult> solved = *results;
-  for (int j = 1; j < nj; ++j) {  // the root is observed in every solved frame
-    const int o = s.dof_offset(j), n = RotationDofs(s.joints[j].type);
-    auto observed = [&](int i) { return !solved[i].flagged && !unobserved[i][j]; };
-    const int count = static_cast<int>(solved.size());
-    int prev = -1, prev2 = -1;
-    for (int i = 0; i < count; ++i) {
-      if (solved[i].flagged) continue;
-      if (observed(i)) {
-        prev2 = prev;
-        prev = i;
+  const int count = static_cast<int>(solved.size());
+  auto observed = [&](int i, int j) { return !solved[i].flagged && !unobserved[i][j]; };
+  // Each segment's rotation in each solved frame before any fill, in the world and under its
+  // parent (rest rotation and motion): where a frame observes a joint it observes the joint's
+  // parents too, so both are measured there.
+  std::vector<std::vector<Eigen::Matrix3d>> world(count), local(count);
+  for (int i = 0; i < count; ++i) {
+    if (solved[i].flagged) continue;
+    const auto frames = ComputeWorldFrames(s, solved[i].pose);
+    world[i].resize(nj);
+    local[i].resize(nj);
+    for (int j = 0; j < nj; ++j) {
+      world[i][j] = frames[j].R;
+      local[i][j] = j > 0 ? Eigen::Matrix3d(frames[s.joints[j].parent].R.transpose() * frames[j].R)
+                          : frames[j].R;
+    }
+  }
+  auto log = [](const Eigen::Matrix3d& R) {
+    const Eigen::AngleAxisd a(R);
+    return Eigen::Vector3d(a.angle() * a.axis());
+  };
+  // A joint is filled in whichever of the two its observed motion is smoother in: the summed
+  // squared change of angular velocity between consecutive frames that observe it.
+  std::vector<char> fill_in_world(nj, 1);
+  for (int j = 1; j < nj; ++j) {
+    double rough_world = 0, rough_local = 0;
+    for (int i = 1; i + 1 < count; ++i) {
+      if (!observed(i - 1, j) || !observed(i, j) || !observed(i + 1, j)) continue;
+      if (solved[i + 1].frame - solved[i].frame != 1 || solved[i].frame - solved[i - 1].frame != 1)
+        continue;
+      for (auto* R : {&world, &local}) {
+        const Eigen::Matrix3d &a = (*R)[i - 1][j], &b = (*R)[i][j], &c = (*R)[i + 1][j];
+        const double d = (log(b.transpose() * c) - log(a.transpose() * b)).squaredNorm();
+        (R == &world ? rough_world : rough_local) += d;
+      }
+    }
+    fill_in_world[j] = rough_world <= rough_local;
+  }
+  auto t = [&](int k) { return static_cast<double>(solved[k].frame); };
+  for (int i = 0; i < count; ++i) {
+    if (solved[i].flagged) continue;
+    Eigen::VectorXd& q = (*results)[i].pose;
+    for (int j = 1; j < nj; ++j) {  // parents first; the root is observed in every solved frame
+      if (observed(i, j)) continue;
+      int prev = -1, prev2 = -1, next = -1, next2 = -1;
+      for (int k = i - 1; k >= 0 && prev2 < 0; --k)
+        if (observed(k, j)) (prev < 0 ? prev : prev2) = k;
+      for (int k = i + 1; k < count && next2 < 0; ++k)
+        if (observed(k, j)) (next < 0 ? next : next2) = k;
+      if (prev < 0 && next < 0) continue;  // never observed: nothing to go by
+      const int o = s.dof_offset(j), n = RotationDofs(s.joints[j].type);
+      if (prev < 0 || next < 0) {  // one side only: the nearest observed frame's DOFs
+        q.segment(o, n) = solved[prev >= 0 ? prev : next].pose.segment(o, n);
         continue;
       }
-      int next = i + 1;
-      while (next < count && !observed(next)) ++next;
-      if (next == count) next = -1;
-      if (prev < 0 && next < 0) break;  // never observed: nothing to go by
-      Eigen::VectorXd& q = (*results)[i].pose;
-      int next2 = next < 0 ? count : next + 1;
-      while (next2 < count && !observed(next2)) ++next2;
-      auto t = [&](int k) { return static_cast<double>(solved[k].frame); };
-      auto x = [&](int k) { return solved[k].pose.segment(o, n); };
-      if (prev >= 0 && next >= 0 && prev2 >= 0 && next2 < count) {
-        // Cubic Hermite between prev and next, the tangents by the observed frames on either
-        // side (Catmull-Rom): through a gallop's fold a linear fill was 4° off in one frame.
-        const double h = t(next) - t(prev), u = (t(i) - t(prev)) / h;
-        const Eigen::VectorXd m0 = (x(next) - x(prev2)) / (t(next) - t(prev2)) * h;
-        const Eigen::VectorXd m1 = (x(next2) - x(prev)) / (t(next2) - t(prev)) * h;
+      const double h = t(next) - t(prev), u = (t(i) - t(prev)) / h;
+      const bool cubic = prev2 >= 0 && next2 >= 0;
+      // A cubic Hermite from x(prev) to x(next) with Catmull-Rom tangents where there are
+      // observed frames beyond, else linear.
+      auto hermite = [&](auto x) {
+        using V = decltype(x(prev));
+        if (!cubic) return V((1 - u) * x(prev) + u * x(next));
+        const V m0 = (x(next) - x(prev2)) / (t(next) - t(prev2)) * h;
+        const V m1 = (x(next2) - x(prev)) / (t(next2) - t(prev)) * h;
         const double u2 = u * u, u3 = u2 * u;
-        q.segment(o, n) = (2 * u3 - 3 * u2 + 1) * x(prev) + (u3 - 2 * u2 + u) * m0 +
-                          (-2 * u3 + 3 * u2) * x(next) + (u3 - u2) * m1;
-      } else if (prev >= 0 && next >= 0) {
-        const double a = (t(i) - t(prev)) / (t(next) - t(prev));
-        q.segment(o, n) = (1 - a) * x(prev) + a * x(next);
-      } else {
-        q.segment(o, n) = solved[prev >= 0 ? prev : next].pose.segment(o, n);
+        return V((2 * u3 - 3 * u2 + 1) * x(prev) + (u3 - 2 * u2 + u) * m0 +
+                 (-2 * u3 + 3 * u2) * x(next) + (u3 - u2) * m1);
+      };
+      const Eigen::VectorXd angles =
+          hermite([&](int k) { return Eigen::VectorXd(solved[k].pose.segment(o, n)); });
+      if (!fill_in_world[j]) {  // the joint's own DOFs
+        q.segment(o, n) = angles;
+        continue;
       }
+      // The segment's world rotation, interpolated in the tangent space at the previous
+      // observed frame's; then the joint's DOFs that turn the segment there under its parent
+      // as this frame has it (itself filled, if it was unobserved). The DOFs interpolated
+      // pick the Euler branch.
+      const Eigen::Matrix3d& W0 = world[prev][j];
+      const Eigen::Vector3d v =
+          hermite([&](int k) { return Eigen::Vector3d(log(W0.transpose() * world[k][j])); });
+      Eigen::Matrix3d W = W0;
+      if (v.norm() > 0) W = W0 * Eigen::AngleAxisd(v.norm(), v.normalized()).toRotationMatrix();
+      const Eigen::Matrix3d M = s.joints[j].rest_rotation.toRotationMatrix().transpose() *
+                                ComputeWorldFrames(s, q)[s.joints[j].parent].R.transpose() * W;
+      MotionToDofs(s.joints[j], M, angles.data(), q.data() + o);
     }
   }
   for (auto& r : *results)

@@ -310,9 +310,10 @@ bool Usable(const Skeleton& s, const MarkerObservation& o);
 // Per joint, 1 when a marker of `markers` sits on its segment or on one below it.
 std::vector<char> JointsBelowMarkers(const Skeleton& s, const std::vector<int>& markers);
 // unobserved[i][j] (empty for a flagged frame): joint j moved no observation in result i.
-// Such a joint's DOFs take the values interpolated by frame number between the nearest solved
-// results that observe it (the nearest one's at the ends), clamped to the limits; the root
-// is left alone (SolveSequence, SolveSequence2d).
+// Such a joint is interpolated by frame number between the nearest solved results that
+// observe it, by its segment's world rotation or its own DOFs (whichever its observed frames
+// show the smoother; the nearest one's DOFs at the ends), clamped to the limits; the root is
+// left alone (SolveSequence, SolveSequence2d).
 void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>>& unobserved,
                           std::vector<FrameResult>* results);
 // Usable rays: a known marker, corner 0..3, weight > 0, finite origin, non-zero direction.

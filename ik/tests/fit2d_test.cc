@@ -174,13 +174,21 @@ TEST(Fit2d, UnobservedLimbsInterpolateBetweenObservedFrames) {
   auto solver = MakeReprojectionSolver(fx.s, fx.rig, Fit2dOptions{});
   const auto res = SolveSequence2d(fx.s, *solver, fx.obs2d, &fx.obs3d, nullptr);
   const int ankle = fx.s.dof_offset(3);
+  auto foot = [&](int f) { return ComputeWorldFrames(fx.s, res[f].pose)[3].R; };
   for (int f : {19, 20, 21}) {
     ASSERT_FALSE(res[f].flagged) << res[f].flag_reason;
-    EXPECT_NEAR(res[f].pose[ankle],
-                testing::CatmullRomFill(f, 17, res[17].pose[ankle], 18, res[18].pose[ankle], 22,
-                                        res[22].pose[ankle], 23, res[23].pose[ankle]),
-                1e-9)
-        << f;
+    // The ankle follows the Catmull-Rom of its angle or of the foot's world rotation, whichever
+    // the solved frames show the smoother
+    // (SolveSequence.UnobservedJointsAreFilledWhereTheirMotionIsSmoother).
+    const bool angle_fill =
+        std::abs(res[f].pose[ankle] -
+                 testing::CatmullRomFill(f, 17, res[17].pose[ankle], 18, res[18].pose[ankle], 22,
+                                         res[22].pose[ankle], 23, res[23].pose[ankle])) < 1e-9;
+    const Eigen::Matrix3d want =
+        testing::RotationCatmullRomFill(f, 17, foot(17), 18, foot(18), 22, foot(22), 23, foot(23));
+    const bool world_fill =
+        std::abs(testing::TwistAngle(foot(f).transpose() * want, fx.s.joints[3].axis)) < 1e-9;
+    EXPECT_TRUE(angle_fill || world_fill) << f;
   }
   // Held at frame 18's angle the ankle would be 2.4° off at frame 20; the interpolation lands
   // within 0.5° (0.3 px noise).

@@ -983,13 +983,22 @@ TEST(SolveSequence, UnobservedLimbsInterpolateBetweenObservedFrames) {
   const int knee = s.dof_offset(2), ankle = s.dof_offset(3);
   for (int f : {0, 1, 2}) EXPECT_EQ(res[f].pose[ankle], res[3].pose[ankle]) << f;
   for (int f : {10, 11}) EXPECT_EQ(res[f].pose[ankle], res[9].pose[ankle]) << f;
+  auto world = [&](int f, int joint) { return ComputeWorldFrames(s, res[f].pose)[joint].R; };
   for (int f : {5, 6, 7}) {
-    for (int d : {knee, ankle})
-      EXPECT_NEAR(res[f].pose[d],
-                  testing::CatmullRomFill(f, 3, res[3].pose[d], 4, res[4].pose[d], 8,
-                                          res[8].pose[d], 9, res[9].pose[d]),
-                  1e-9)
-          << f;
+    // The gait's shank and foot turn more smoothly in the world than at their joints, so their
+    // world rotations follow the rotation Catmull-Rom through the observed frames 3, 4, 8 and
+    // 9 as far as their hinges can turn them: what is left between
+    // the two has no twist about the hinge axis. (The pelvis and hip turn about three axes, so
+    // the interpolated rotation has a part off the axis, 0.15° here.)
+    for (int joint : {2, 3}) {
+      const Eigen::Matrix3d want = testing::RotationCatmullRomFill(
+          f, 3, world(3, joint), 4, world(4, joint), 8, world(8, joint), 9, world(9, joint));
+      EXPECT_LT(
+          std::abs(testing::TwistAngle(world(f, joint).transpose() * want, s.joints[joint].axis)),
+          1e-9)
+          << f << " " << joint;
+      EXPECT_LT(RotationAngleBetween(world(f, joint), want), Deg(0.2)) << f << " " << joint;
+    }
     // The observed joints keep their exact fit.
     EXPECT_LT((res[f].pose.head(knee) - truth[f].head(knee)).cwiseAbs().maxCoeff(), 1e-4) << f;
     EXPECT_LT(res[f].rms_m, 1e-5) << f;
@@ -1003,6 +1012,56 @@ TEST(SolveSequence, UnobservedLimbsInterpolateBetweenObservedFrames) {
               std::abs((res[4].pose[d] + res[8].pose[d]) / 2 - truth[6][d]))
         << d;
   EXPECT_GT(std::abs(truth[0][ankle]), Deg(1));  // the rest pose would be wrong here
+}
+
+// An unobserved joint is filled in whichever of two ways its observed motion is smoother:
+// by its segment's world rotation (a hoof's or a foot's path is smooth where the joints above
+// it are not, as in a gallop's leg straightening), or by its own angles (a joint that moves
+// smoothly under a parent that does not). Here the hip flexes and extends in a curved V,
+// turning sharply at frame 6, and the shank and foot are unseen in frame 6.
+TEST(SolveSequence, UnobservedJointsAreFilledWhereTheirMotionIsSmoother) {
+  const Skeleton s = MakeLeg();
+  const int hip_x = s.dof_offset(1) + 1, knee = s.dof_offset(2);
+  ASSERT_EQ(s.joints[1].order[1], 'x');
+  auto solve = [&](bool shank_upright) {
+    std::vector<Eigen::VectorXd> truth;
+    std::vector<FrameObservations> frames;
+    for (int f = 0; f < 12; ++f) {
+      Eigen::VectorXd q = Eigen::VectorXd::Zero(s.num_dofs());
+      q.head<3>() = Eigen::Vector3d(0, 1.0, 0);
+      const double theta = Deg(5) + Deg(30) * std::abs(f - 6) / 6.0 + Deg(0.5) * (f - 6) * (f - 6);
+      q[hip_x] = -theta;
+      // Either the knee keeps the shank at 10° in the world, or it holds 40° itself.
+      q[knee] = shank_upright ? theta + Deg(10) : Deg(40);
+      truth.push_back(q);
+      frames.push_back(Synthesize(s, q, f));
+    }
+    auto& m = frames[6].markers;
+    m.erase(std::remove_if(
+                m.begin(), m.end(),
+                [&](const MarkerObservation& o) { return s.markers[o.marker].segment >= 2; }),
+            m.end());
+    auto solver = MakeCeresSolver(s, IkOptions{});
+    const auto res = SolveSequence(s, *solver, frames, nullptr);
+    EXPECT_FALSE(res[6].flagged);
+    // The other fill, for comparison: the knee angle's own Catmull-Rom, or the knee angle that
+    // puts the shank on the Catmull-Rom of its world angle (hip flexion plus knee: both turn
+    // about x) under the hip as solved in frame 6.
+    auto catmull_rom = [&](auto x) {
+      return testing::CatmullRomFill(6, 4, x(4), 5, x(5), 7, x(7), 8, x(8));
+    };
+    const double other = shank_upright ? catmull_rom([&](int f) { return res[f].pose[knee]; })
+                                       : catmull_rom([&](int f) {
+                                           return res[f].pose[hip_x] + res[f].pose[knee];
+                                         }) - res[6].pose[hip_x];
+    return std::make_pair(res[6].pose[knee] - truth[6][knee], other - truth[6][knee]);
+  };
+  const auto [world_fill, angle_fill_would_be] = solve(true);
+  EXPECT_NEAR(world_fill, 0, Deg(0.01));
+  EXPECT_GT(std::abs(angle_fill_would_be), Deg(3));
+  const auto [angle_fill, world_fill_would_be] = solve(false);
+  EXPECT_NEAR(angle_fill, 0, Deg(0.01));
+  EXPECT_GT(std::abs(world_fill_would_be), Deg(3));
 }
 
 // The first solved frame is solved twice: from InitialPose (nothing before it), then again

@@ -165,4 +165,29 @@ inline double CatmullRomFill(double t, double t0, double x0, double t1, double x
          (u3 - u2) * m2;
 }
 
+// The twist angle (radians) of rotation R about the unit `axis` (swing-twist, SwingTwistAngles).
+inline double TwistAngle(const Eigen::Matrix3d& R, const Eigen::Vector3d& axis) {
+  double swing = 0, twist = 0;
+  SwingTwistAngles(Eigen::Quaterniond(R), axis, &swing, &twist);
+  return twist;
+}
+
+// The same fill for a rotation, as SolveSequence fills an unobserved segment's world
+// rotation: CatmullRomFill on each component of the rotation vectors Log(R1ᵀ·Rk), mapped
+// back through R1·Exp.
+inline Eigen::Matrix3d RotationCatmullRomFill(double t, double t0, const Eigen::Matrix3d& R0,
+                                              double t1, const Eigen::Matrix3d& R1, double t2,
+                                              const Eigen::Matrix3d& R2, double t3,
+                                              const Eigen::Matrix3d& R3) {
+  auto log = [&](const Eigen::Matrix3d& R) {
+    const Eigen::AngleAxisd a(Eigen::Matrix3d(R1.transpose() * R));
+    return Eigen::Vector3d(a.angle() * a.axis());
+  };
+  const Eigen::Vector3d v0 = log(R0), v2 = log(R2), v3 = log(R3);
+  Eigen::Vector3d v;
+  for (int k = 0; k < 3; ++k) v[k] = CatmullRomFill(t, t0, v0[k], t1, 0.0, t2, v2[k], t3, v3[k]);
+  if (v.norm() == 0) return R1;
+  return R1 * Eigen::AngleAxisd(v.norm(), v.normalized()).toRotationMatrix();
+}
+
 }  // namespace muybridge::ik::testing
