@@ -420,13 +420,13 @@ std::vector<char> UnobservedJoints(const Skeleton& s, const FrameObservations& o
 // A solved frame leaves an unobserved joint where the minimal-motion term put it: the last
 // pose (or, before any, the rest pose of InitialPose), however far the joint moved since. On
 // a line rig, where a camera sees the subject only part of the time, whole limbs go unseen
-// for a few frames as the subject enters and leaves the views. Such a joint takes, instead,
-// a rotation interpolated by frame number between the nearest solved frames before and after
-// in which it is observed (a cubic Hermite in the tangent space at the earlier one, its
-// tangents from the observed frames beyond them, where there are such; else linearly), or the
-// nearest one's DOFs when it is observed on one side only. The fit is unchanged: those DOFs
-// move no observed marker.
-// What is interpolated is the segment's rotation in the world or the joint's own DOFs,
+// for a few frames as the subject enters and leaves the views. Such a joint is, instead,
+// interpolated by frame number between the nearest solved frames before and after in which it
+// is observed (a cubic Hermite, its tangents from the observed frames beyond them, where there
+// are such; else linearly), or takes the nearest one's DOFs when it is observed on one side
+// only. The fit is unchanged: those DOFs move no observed marker.
+// What is interpolated is the segment's rotation in the world (in the tangent space at the
+// earlier frame's) or the joint's own DOFs,
 // whichever the joint's observed frames show the smoother (less change of angular velocity
 // from frame to frame, in the world or under the parent). A galloping leg's segments follow
 // the hoof's path, smooth in the world, while their joint angles jerk as the leg straightens
@@ -436,7 +436,10 @@ std::vector<char> UnobservedJoints(const Skeleton& s, const FrameObservations& o
 // Standard horse take with 30 % of the detections dropped (ik/bench/dropout.py --seeds 1-13),
 // joint_angle_rmse_deg: joint angles alone, median 0.235° (1.46x the full data's 0.162°, 5
 // seeds over 1.5x); world rotations alone 0.213° (1.32x, 5 over); the smoother of the two
-// 0.210° (1.30x, 1 over: 1.54x). Full data 0.1616 -> 0.1617°.
+// 0.210° (1.30x, 1 over: 1.54x). Full data 0.1616 -> 0.1617°. Tried and dropped: the two
+// fills weighted by the other's roughness (horse 1.24x, largest 1.35x, but the ROM trial's
+// wrist, unseen 4 frames, took a quarter of its world fill: 0.54 -> 0.62° in `process`); the
+// same weights or choice by each fill's leave-one-out error on the take (no better).
 void FillUnobservedJoints(const Skeleton& s, const std::vector<FrameObservations>& frames,
                           std::vector<FrameResult>* results) {
   std::vector<std::vector<char>> unobserved(results->size());
