@@ -436,7 +436,9 @@ std::vector<char> UnobservedJoints(const Skeleton& s, const FrameObservations& o
 // Standard horse take with 30 % of the detections dropped (ik/bench/dropout.py --seeds 1-13),
 // joint_angle_rmse_deg: joint angles alone, median 0.235° (1.46x the full data's 0.162°, 5
 // seeds over 1.5x); world rotations alone 0.213° (1.32x, 5 over); the smoother of the two
-// 0.210° (1.30x, 1 over: 1.54x). Full data 0.1616 -> 0.1617°. Tried and dropped: the two
+// 0.210° (1.30x, 1 over: 1.54x); and linear next to a frame where the joint sits on a limit,
+// 0.210° (1.30x, largest 1.42x: a hind fetlock that reaches its limit in frame 38 was 4.4°
+// off in frame 37 on four seeds). Full data 0.1616 -> 0.1617°. Tried and dropped: the two
 // fills weighted by the other's roughness (horse 1.24x, largest 1.35x, but the ROM trial's
 // wrist, unseen 4 frames, took a quarter of its world fill: 0.54 -> 0.62° in `process`); the
 // same weights or choice by each fill's leave-one-out error on the take (no better).
@@ -521,7 +523,19 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
         continue;
       }
       const double h = t(next) - t(prev), u = (t(i) - t(prev)) / h;
-      const bool cubic = prev2 >= 0 && next2 >= 0;
+      // A joint that sits on a limit in either frame was stopped there, its velocity cut: no
+      // tangent through that frame means anything, so the fill is linear. "On" is within
+      // 1e-3 rad (0.06°): the minimal-motion term holds a joint that the markers put on its
+      // limit some 1e-5 rad off it.
+      auto on_limit = [&](int k) {
+        const auto& L = s.joints[j].limits;
+        for (int d = 0; d < n && d < static_cast<int>(L.size()); ++d) {
+          const double x = solved[k].pose[o + d];
+          if (std::abs(x - L[d].lower) < 1e-3 || std::abs(x - L[d].upper) < 1e-3) return true;
+        }
+        return false;
+      };
+      const bool cubic = prev2 >= 0 && next2 >= 0 && !on_limit(prev) && !on_limit(next);
       // A cubic Hermite from x(prev) to x(next) with Catmull-Rom tangents where there are
       // observed frames beyond, else linear.
       auto hermite = [&](auto x) {

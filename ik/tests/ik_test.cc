@@ -1064,6 +1064,39 @@ TEST(SolveSequence, UnobservedJointsAreFilledWhereTheirMotionIsSmoother) {
   EXPECT_GT(std::abs(world_fill_would_be), Deg(3));
 }
 
+// A joint that sits on a limit in an observed frame next to a gap was stopped there: no
+// tangent through that frame means anything, so the fill is linear. Here the knee straightens
+// at 6° a frame until its 0° limit stops it in frame 5; frame 4 is unseen below the thigh. The
+// Catmull-Rom through frames 2, 3, 5 and 6 would be 0.5° off.
+TEST(SolveSequence, FillsLinearlyNextToAJointLimit) {
+  const Skeleton s = MakeLeg();
+  const int knee = s.dof_offset(2);
+  ASSERT_EQ(s.joints[2].limits[0].lower, 0.0);
+  std::vector<Eigen::VectorXd> truth;
+  std::vector<FrameObservations> frames;
+  for (int f = 0; f < 10; ++f) {
+    Eigen::VectorXd q = Eigen::VectorXd::Zero(s.num_dofs());
+    q.head<3>() = Eigen::Vector3d(0, 1.0, 0);
+    q[knee] = std::max(0.0, Deg(30) - Deg(6) * f);
+    truth.push_back(q);
+    frames.push_back(Synthesize(s, q, f));
+  }
+  auto& m = frames[4].markers;
+  m.erase(
+      std::remove_if(m.begin(), m.end(),
+                     [&](const MarkerObservation& o) { return s.markers[o.marker].segment >= 2; }),
+      m.end());
+  auto solver = MakeCeresSolver(s, IkOptions{});
+  const auto res = SolveSequence(s, *solver, frames, nullptr);
+  ASSERT_FALSE(res[4].flagged);
+  EXPECT_NEAR(res[5].pose[knee], 0.0, 1e-4);  // on the limit (the motion term holds it 1e-5 off)
+  EXPECT_NEAR(res[4].pose[knee], (res[3].pose[knee] + res[5].pose[knee]) / 2, 1e-9);
+  EXPECT_NEAR(res[4].pose[knee], truth[4][knee], Deg(0.01));  // linear, as the knee moved
+  const double catmull_rom = testing::CatmullRomFill(4, 2, res[2].pose[knee], 3, res[3].pose[knee],
+                                                     5, res[5].pose[knee], 6, res[6].pose[knee]);
+  EXPECT_GT(std::abs(catmull_rom - truth[4][knee]), Deg(0.4));
+}
+
 // The first solved frame is solved twice: from InitialPose (nothing before it), then again
 // from the next solved frame's pose and near it, as every other frame is; the second result
 // is kept. (A solver that returns its warm start shows which start each solve had.)

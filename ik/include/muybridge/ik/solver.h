@@ -163,9 +163,10 @@ Eigen::VectorXd InitialPose(const Skeleton& s, const FrameObservations& obs);
 // nothing on its segment or below observes in a solved frame (a limb out of every view as
 // the subject enters or leaves a line rig's cameras) is interpolated between the nearest
 // solved frames that observe it (a cubic Hermite whose tangents come from the next observed
-// frames out, Catmull-Rom; linear without them; the nearest one's DOFs at the ends of the
-// take), by its segment's world rotation or its own DOFs, whichever its observed frames show
-// the smoother. Clamped to its limits; the fit is unchanged. Fills `summary`.
+// frames out, Catmull-Rom; linear without them, or next to a frame where the joint sits on a
+// limit; the nearest one's DOFs at the ends of the take), by its segment's world rotation or
+// its own DOFs, whichever its observed frames show the smoother. Clamped to its limits; the fit is
+// unchanged. Fills `summary`.
 std::vector<FrameResult> SolveSequence(const Skeleton& s, PoseSolver& solver,
                                        const std::vector<FrameObservations>& frames,
                                        IkSummary* summary);
