@@ -469,21 +469,17 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
   const std::vector<FrameResult> solved = *results;
   const int count = static_cast<int>(solved.size());
   auto observed = [&](int i, int j) { return !solved[i].flagged && !unobserved[i][j]; };
-  // Each segment's rotation in each solved frame before any fill, in the world and under its
-  // parent (rest rotation and motion): where a frame observes a joint it observes the joint's
-  // parents too, so both are measured there.
-  std::vector<std::vector<Eigen::Matrix3d>> world(count), local(count);
+  // Each segment's world rotation in each solved frame before any fill: where a frame
+  // observes a joint it observes the joint's parents too, so these are measured there.
+  std::vector<std::vector<Eigen::Matrix3d>> world(count);
   for (int i = 0; i < count; ++i) {
     if (solved[i].flagged) continue;
-    const auto frames = ComputeWorldFrames(s, solved[i].pose);
-    world[i].resize(nj);
-    local[i].resize(nj);
-    for (int j = 0; j < nj; ++j) {
-      world[i][j] = frames[j].R;
-      local[i][j] = j > 0 ? Eigen::Matrix3d(frames[s.joints[j].parent].R.transpose() * frames[j].R)
-                          : frames[j].R;
-    }
+    for (const auto& f : ComputeWorldFrames(s, solved[i].pose)) world[i].push_back(f.R);
   }
+  // The segment's rotation under its parent (rest rotation and motion).
+  auto local = [&](int i, int j) -> Eigen::Matrix3d {
+    return world[i][s.joints[j].parent].transpose() * world[i][j];
+  };
   auto log = [](const Eigen::Matrix3d& R) {
     const Eigen::AngleAxisd a(R);
     return Eigen::Vector3d(a.angle() * a.axis());
@@ -497,11 +493,12 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
       if (!observed(i - 1, j) || !observed(i, j) || !observed(i + 1, j)) continue;
       if (solved[i + 1].frame - solved[i].frame != 1 || solved[i].frame - solved[i - 1].frame != 1)
         continue;
-      for (auto* R : {&world, &local}) {
-        const Eigen::Matrix3d &a = (*R)[i - 1][j], &b = (*R)[i][j], &c = (*R)[i + 1][j];
-        const double d = (log(b.transpose() * c) - log(a.transpose() * b)).squaredNorm();
-        (R == &world ? rough_world : rough_local) += d;
-      }
+      auto change = [&](const Eigen::Matrix3d& a, const Eigen::Matrix3d& b,
+                        const Eigen::Matrix3d& c) {
+        return (log(b.transpose() * c) - log(a.transpose() * b)).squaredNorm();
+      };
+      rough_world += change(world[i - 1][j], world[i][j], world[i + 1][j]);
+      rough_local += change(local(i - 1, j), local(i, j), local(i + 1, j));
     }
     fill_in_world[j] = rough_world <= rough_local;
   }
@@ -509,6 +506,9 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
   for (int i = 0; i < count; ++i) {
     if (solved[i].flagged) continue;
     Eigen::VectorXd& q = (*results)[i].pose;
+    // The world rotations of q as it is filled: a filled joint's subtree is unobserved too, so
+    // it is filled after it, parents first.
+    std::vector<Eigen::Matrix3d> filled = world[i];
     for (int j = 1; j < nj; ++j) {  // parents first; the root is observed in every solved frame
       if (observed(i, j)) continue;
       int prev = -1, prev2 = -1, next = -1, next2 = -1;
@@ -517,9 +517,15 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
       for (int k = i + 1; k < count && next2 < 0; ++k)
         if (observed(k, j)) (next < 0 ? next : next2) = k;
       if (prev < 0 && next < 0) continue;  // never observed: nothing to go by
-      const int o = s.dof_offset(j), n = RotationDofs(s.joints[j].type);
+      const Joint& joint = s.joints[j];
+      const int o = s.dof_offset(j), n = RotationDofs(joint.type);
+      auto set = [&](const Eigen::VectorXd& dofs) {
+        q.segment(o, n) = dofs;
+        filled[j] = filled[joint.parent] * (joint.rest_rotation.toRotationMatrix() *
+                                            JointMotion<double>(joint, dofs.data()));
+      };
       if (prev < 0 || next < 0) {  // one side only: the nearest observed frame's DOFs
-        q.segment(o, n) = solved[prev >= 0 ? prev : next].pose.segment(o, n);
+        set(solved[prev >= 0 ? prev : next].pose.segment(o, n));
         continue;
       }
       const double h = t(next) - t(prev), u = (t(i) - t(prev)) / h;
@@ -528,7 +534,7 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
       // 1e-3 rad (0.06°): the minimal-motion term holds a joint that the markers put on its
       // limit some 1e-5 rad off it.
       auto on_limit = [&](int k) {
-        const auto& L = s.joints[j].limits;
+        const auto& L = joint.limits;
         for (int d = 0; d < n && d < static_cast<int>(L.size()); ++d) {
           const double x = solved[k].pose[o + d];
           if (std::abs(x - L[d].lower) < 1e-3 || std::abs(x - L[d].upper) < 1e-3) return true;
@@ -550,7 +556,7 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
       const Eigen::VectorXd angles =
           hermite([&](int k) { return Eigen::VectorXd(solved[k].pose.segment(o, n)); });
       if (!fill_in_world[j]) {  // the joint's own DOFs
-        q.segment(o, n) = angles;
+        set(angles);
         continue;
       }
       // The segment's world rotation, interpolated in the tangent space at the previous
@@ -562,9 +568,11 @@ void FillUnobservedJoints(const Skeleton& s, const std::vector<std::vector<char>
           hermite([&](int k) { return Eigen::Vector3d(log(W0.transpose() * world[k][j])); });
       Eigen::Matrix3d W = W0;
       if (v.norm() > 0) W = W0 * Eigen::AngleAxisd(v.norm(), v.normalized()).toRotationMatrix();
-      const Eigen::Matrix3d M = s.joints[j].rest_rotation.toRotationMatrix().transpose() *
-                                ComputeWorldFrames(s, q)[s.joints[j].parent].R.transpose() * W;
-      MotionToDofs(s.joints[j], M, angles.data(), q.data() + o);
+      const Eigen::Matrix3d M =
+          joint.rest_rotation.toRotationMatrix().transpose() * filled[joint.parent].transpose() * W;
+      Eigen::VectorXd dofs(n);
+      MotionToDofs(joint, M, angles.data(), dofs.data());
+      set(dofs);
     }
   }
   for (auto& r : *results)
